@@ -1,0 +1,69 @@
+"""The ray record: one slot of the pool, as a structure of Dr.Jit arrays.
+
+A slot holds one path (the ray it traces next and the state Mitsuba's ``path``
+integrator keeps between bounces) and at most one pending shadow ray, the one
+cast from that path's latest vertex. The shadow ray carries the contribution
+it may have to take back (deferred mode), so it is traced together with the
+next bounce of its path (or at once when the path ends there).
+"""
+
+from __future__ import annotations
+
+import drjit as dr
+import mitsuba as mi
+
+
+class Records:
+    """Structure of arrays; every field has one entry per slot."""
+
+    DRJIT_STRUCT = {
+        # The path: ray to trace next, throughput, radiance gathered so far.
+        "o": mi.Point3f,
+        "d": mi.Vector3f,
+        "beta": mi.Color3f,
+        "L": mi.Color3f,
+        "eta": mi.Float,
+        "depth": mi.UInt32,
+        # Where the sample lands on the film, and which camera sample it is.
+        "pos": mi.Point2f,
+        "rank": mi.UInt32,
+        # MIS state for an emitter hit by the next ray (as Mitsuba's path).
+        "prev_p": mi.Point3f,
+        "prev_pdf": mi.Float,
+        "prev_delta": mi.Bool,
+        "valid": mi.Bool,
+        # Own random number stream (PCG32 state and increment).
+        "rng_state": mi.UInt64,
+        "rng_inc": mi.UInt64,
+        "alive": mi.Bool,
+        # The pending shadow ray and the light it carries.
+        "s_o": mi.Point3f,
+        "s_d": mi.Vector3f,
+        "s_tmax": mi.Float,
+        "s_c": mi.Color3f,
+        "s_pending": mi.Bool,
+    }
+
+    def __init__(self, **fields):
+        for name, value in fields.items():
+            setattr(self, name, value)
+
+    @staticmethod
+    def empty(capacity: int) -> "Records":
+        """A pool of free slots: no path alive, no shadow pending. Held in
+        memory (not as literal zeros), so that the first wave compiles to the
+        same kernel as every later one."""
+        records = dr.zeros(Records, capacity)
+        dr.make_opaque(records)
+        return records
+
+    def fields(self) -> dict:
+        return {name: getattr(self, name) for name in Records.DRJIT_STRUCT}
+
+
+#: Bytes one slot occupies (booleans count as one byte).
+SLOT_BYTES = sum(
+    {mi.Point3f: 12, mi.Vector3f: 12, mi.Color3f: 12, mi.Point2f: 8, mi.Float: 4,
+     mi.UInt32: 4, mi.UInt64: 8, mi.Bool: 1}[t]
+    for t in Records.DRJIT_STRUCT.values()
+)

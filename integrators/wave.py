@@ -1,0 +1,220 @@
+"""One wave: every selected slot advances its path by one vertex.
+
+This is the whole estimator, one bounce of Mitsuba's ``path`` integrator per
+wave, written so that a wave is a pure function of (scene, records) that
+returns the next records and splats finished paths into an ``ImageBlock``.
+Camera records are born inside the wave (lanes marked ``new``), so camera ray
+generation, intersection, emission, light sampling, the shadow test and BSDF
+sampling of one wave compile into one kernel. The wave knows nothing of time.
+
+Per lane, in order:
+  1. a pending shadow ray (deferred mode) is tested; if blocked, the light it
+     added is taken back from the path's radiance;
+  2. the path's ray is intersected; emitted light is added with Mitsuba's MIS
+     weight; an emitter is sampled, its unoccluded contribution ``c`` added
+     and a shadow ray queued (deferred) or tested at once (immediate);
+  3. the BSDF is sampled and Russian roulette applied as in ``path``;
+  4. a path that ends here tests its last shadow ray now and splats its
+     radiance with sample weight one; its slot becomes free.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import drjit as dr
+import mitsuba as mi
+
+from .records import Records
+
+
+@dataclass(frozen=True)
+class WaveSettings:
+    """Estimator options that change the compiled kernel."""
+
+    max_depth: int = -1
+    rr_depth: int = 5
+    hide_emitters: bool = False
+    deferred: bool = True
+
+
+def mis_weight(pdf_a, pdf_b):
+    """Power heuristic, as in Mitsuba's ``path`` (0 where not finite)."""
+    a2 = dr.square(pdf_a)
+    b2 = dr.square(pdf_b)
+    w = a2 / (a2 + b2)
+    return dr.select(dr.isfinite(w), w, 0.0)
+
+
+def max_depth_u32(max_depth: int) -> int:
+    """Mitsuba stores max_depth=-1 as the largest unsigned value."""
+    return 0xFFFFFFFF if max_depth < 0 else max_depth
+
+
+class CameraSetup:
+    """What a wave needs to turn (pixel, sample) into a camera ray."""
+
+    def __init__(self, sensor: mi.Sensor, seed: int):
+        film = sensor.film()
+        self.sensor = sensor
+        self.crop_size = mi.ScalarVector2u(film.crop_size())
+        self.crop_offset = mi.ScalarVector2i(film.crop_offset())
+        self.box_filter = film.rfilter().is_box_filter()
+        self.needs_aperture = sensor.needs_aperture_sample()
+        self.shutter_open = sensor.shutter_open()
+        self.shutter_time = sensor.shutter_open_time()
+        # Opaque, so that a new seed or resolution does not recompile.
+        self.width = dr.opaque(mi.UInt32, int(self.crop_size[0]))
+        self.seed = dr.opaque(mi.UInt32, int(seed) & 0xFFFFFFFF)
+
+    def spawn(self, pixel: mi.UInt32, sample: mi.UInt32):
+        """Camera ray, ray weight, splat position and RNG for each lane."""
+        key_a = pixel ^ (self.seed * 0x9E3779B9)
+        initstate = mi.sample_tea_64(key_a, sample, 4)
+        initseq = mi.sample_tea_64(sample ^ self.seed, pixel, 4)
+        rng = mi.PCG32()
+        rng.seed(initstate, initseq)
+
+        xy = mi.Point2f(mi.Point2u(pixel % self.width, pixel // self.width))
+        xy += mi.Vector2f(self.crop_offset)
+        sample_pos = xy + mi.Point2f(rng.next_float32(), rng.next_float32())
+        scale = 1.0 / mi.ScalarVector2f(self.crop_size)
+        offset = -mi.ScalarVector2f(self.crop_offset) * scale
+        adjusted = dr.fma(sample_pos, scale, offset)
+        aperture = mi.Point2f(0.5)
+        if self.needs_aperture:
+            aperture = mi.Point2f(rng.next_float32(), rng.next_float32())
+        time = mi.Float(self.shutter_open)
+        if self.shutter_time > 0:
+            time += rng.next_float32() * self.shutter_time
+        ray, ray_weight = self.sensor.sample_ray(time, 0.0, adjusted, aperture)
+        splat_pos = xy if self.box_filter else sample_pos
+        return ray, mi.Color3f(ray_weight), splat_pos, rng
+
+
+def run_wave(scene: mi.Scene, camera: CameraSetup, rec: Records, new: mi.Bool,
+             pixel: mi.UInt32, sample: mi.UInt32, rank: mi.UInt32,
+             block: mi.ImageBlock, settings: WaveSettings):
+    """Advance every lane by one vertex. ``rec`` holds the lanes' records
+    (contents of ``new`` lanes are ignored). Returns the next records and,
+    per lane, the number of shadow rays traced and whether the path ended."""
+    max_depth = max_depth_u32(settings.max_depth)
+    has_env = scene.environment() is not None
+
+    # ---- Camera records are born here ------------------------------------
+    c_ray, c_weight, c_pos, c_rng = camera.spawn(pixel, sample)
+    o = dr.select(new, c_ray.o, rec.o)
+    d = dr.select(new, c_ray.d, rec.d)
+    beta = dr.select(new, c_weight, rec.beta)
+    L = dr.select(new, 0.0, rec.L)
+    eta = dr.select(new, 1.0, rec.eta)
+    depth = dr.select(new, 0, rec.depth)
+    pos = dr.select(new, c_pos, rec.pos)
+    rank = dr.select(new, rank, rec.rank)
+    prev_p = dr.select(new, 0.0, rec.prev_p)
+    prev_pdf = dr.select(new, 1.0, rec.prev_pdf)
+    prev_delta = new | rec.prev_delta
+    valid = dr.select(new, (not settings.hide_emitters) and has_env, rec.valid)
+    rng = mi.PCG32(c_rng)
+    rng.state = dr.select(new, c_rng.state, rec.rng_state)
+    rng.inc = dr.select(new, c_rng.inc, rec.rng_inc)
+    alive = new | rec.alive
+    pending = ~new & rec.s_pending
+    s_c = mi.Color3f(rec.s_c)
+
+    # ---- 1. Deferred shadow ray of the previous vertex --------------------
+    if settings.deferred:
+        s_ray = mi.Ray3f(rec.s_o, rec.s_d, rec.s_tmax, 0.0, mi.Color0f())
+        blocked = scene.ray_test(s_ray, pending)
+        L[blocked] = L - s_c
+    shadows = mi.UInt32(pending)
+
+    # ---- 2. Intersect, emission ------------------------------------------
+    ray = mi.Ray3f(o, d)
+    si = scene.ray_intersect(ray, mi.RayFlags.All, False, alive)
+    if settings.hide_emitters:
+        # Camera rays pass through area emitters (Mitsuba's skip_area_emitters).
+        skip = alive & (depth == 0) & si.is_valid() & (si.emitter(scene) != None)  # noqa: E711
+    else:
+        skip = mi.Bool(False)
+    shade = alive & ~skip
+
+    prev_si = dr.zeros(mi.Interaction3f)
+    prev_si.p = prev_p
+    ds = mi.DirectionSample3f(scene, si, prev_si)
+    em_pdf = scene.pdf_emitter_direction(prev_si, ds, shade & ~prev_delta)
+    em_pdf = dr.select(prev_delta, 0.0, em_pdf)
+    emitted = ds.emitter.eval(si, shade & (prev_pdf > 0))
+    L[shade] = dr.fma(beta, emitted * mis_weight(prev_pdf, em_pdf), L)
+
+    active_next = shade & (depth + 1 < max_depth) & si.is_valid()
+    hit_emitter_last = shade & ~active_next & (si.emitter(scene) != None)  # noqa: E711
+    if not settings.hide_emitters:
+        valid |= hit_emitter_last
+
+    # ---- Emitter sampling -------------------------------------------------
+    ctx = mi.BSDFContext()
+    bsdf = si.bsdf(ray)
+    active_em = active_next & mi.has_flag(bsdf.flags(), mi.BSDFFlags.Smooth)
+    em_sample = mi.Point2f(rng.next_float32(), rng.next_float32())
+    ds_em, em_weight = scene.sample_emitter_direction(si, em_sample, False, active_em)
+    active_em &= ds_em.pdf != 0.0
+    wo = si.to_local(ds_em.d)
+
+    sample_1 = rng.next_float32()
+    sample_2 = mi.Point2f(rng.next_float32(), rng.next_float32())
+    bsdf_val, bsdf_pdf, bs, bsdf_weight = bsdf.eval_pdf_sample(
+        ctx, si, wo, sample_1, sample_2, active_next)
+    mis_em = dr.select(ds_em.delta, 1.0, mis_weight(ds_em.pdf, bsdf_pdf))
+    c = dr.select(active_em, beta * bsdf_val * em_weight * mis_em, 0.0)
+    shadow_ray = si.spawn_ray_to(ds_em.p)
+
+    # ---- 3. BSDF sampling, Russian roulette -------------------------------
+    next_ray = si.spawn_ray(si.to_world(bs.wo))
+    beta_next = beta * bsdf_weight
+    eta_next = eta * bs.eta
+    valid |= shade & si.is_valid() & ~mi.has_flag(bs.sampled_type, mi.BSDFFlags.Null)
+    depth_next = dr.select(shade & si.is_valid(), depth + 1, depth)
+    throughput_max = dr.max(beta_next)
+    rr_prob = dr.minimum(throughput_max * dr.square(eta_next), 0.95)
+    rr_active = depth_next >= settings.rr_depth
+    rr_continue = rng.next_float32() < rr_prob
+    beta_next[rr_active] = beta_next * dr.rcp(rr_prob)
+    continues = active_next & (~rr_active | rr_continue) & (throughput_max != 0.0)
+
+    # ---- 2b/4. Shadow ray now or later ------------------------------------
+    test_now = active_em & (~continues if settings.deferred else mi.Bool(True))
+    occluded = scene.ray_test(shadow_ray, test_now)
+    L[active_em & ~occluded] = L + c
+    shadows += mi.UInt32(test_now)
+    new_pending = active_em & ~test_now
+
+    finished = alive & ~(continues | skip)
+    block.put(pos, si.wavelengths, dr.select(valid, L, 0.0),
+              dr.select(valid, 1.0, 0.0), 1.0, finished)
+
+    # ---- Next records -------------------------------------------------------
+    out = Records(
+        o=dr.select(skip, si.spawn_ray(d).o, next_ray.o),
+        d=dr.select(skip, d, next_ray.d),
+        beta=dr.select(skip, beta, beta_next),
+        L=L,
+        eta=dr.select(skip, eta, eta_next),
+        depth=depth_next,
+        pos=pos,
+        rank=rank,
+        prev_p=dr.select(skip, prev_p, si.p),
+        prev_pdf=dr.select(skip, prev_pdf, bs.pdf),
+        prev_delta=dr.select(skip, prev_delta,
+                             mi.has_flag(bs.sampled_type, mi.BSDFFlags.Delta)),
+        valid=valid,
+        rng_state=rng.state,
+        rng_inc=rng.inc,
+        alive=continues | skip,
+        s_o=shadow_ray.o,
+        s_d=shadow_ray.d,
+        s_tmax=shadow_ray.maxt,
+        s_c=c,
+        s_pending=new_pending,
+    )
+    return out, (shadows, mi.UInt32(finished))

@@ -1,0 +1,121 @@
+"""The Python API: load a scene, render it under a deadline, warm it up."""
+
+from __future__ import annotations
+
+import os
+import re
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import mitsuba as mi
+import numpy as np
+
+from .options import RenderOptions
+from .report import Report
+from .scheduler import render_scene
+
+
+@dataclass
+class Result:
+    """A render: the developed film and what it took."""
+
+    tensor: mi.TensorXf
+    report: Report
+
+    @property
+    def image(self) -> np.ndarray:
+        """Linear RGB, H x W x 3, float32."""
+        return np.array(self.tensor, dtype=np.float32)[..., :3]
+
+    def save(self, path) -> None:
+        """Write the image: ``.exr`` keeps linear floats, ``.png`` is sRGB 8-bit."""
+        save_image(self.image, path)
+
+
+def save_image(image: np.ndarray, path) -> None:
+    path = str(path)
+    bitmap = mi.Bitmap(np.ascontiguousarray(image, dtype=np.float32),
+                       pixel_format=mi.Bitmap.PixelFormat.RGB)
+    if path.lower().endswith((".png", ".jpg", ".jpeg")):
+        bitmap = bitmap.convert(mi.Bitmap.PixelFormat.RGB, mi.Struct.Type.UInt8, srgb_gamma=True)
+    elif not path.lower().endswith(".exr"):
+        raise ValueError(f"{path}: expected an .exr, .png or .jpg file name")
+    bitmap.write(path)
+
+
+def load(scene) -> mi.Scene:
+    """An ``mi.Scene`` from a Mitsuba XML file, a scene dict, or a scene."""
+    if isinstance(scene, mi.Scene):
+        return scene
+    if isinstance(scene, dict):
+        return mi.load_dict(scene)
+    if isinstance(scene, (str, os.PathLike)):
+        path = Path(scene)
+        if not path.exists():
+            raise FileNotFoundError(f"{path}: no such scene file")
+        if path.suffix.lower() == ".xml":
+            return mi.load_file(str(path))
+        raise ValueError(f"{path}: unsupported scene format {path.suffix!r} (expected .xml)")
+    raise TypeError(f"expected an mi.Scene, a scene dict or a file path, got "
+                    f"{type(scene).__name__}")
+
+
+def scene_options(scene: mi.Scene) -> dict:
+    """The estimator options a scene's own integrator asks for: a
+    ``timebound`` integrator's options, or ``max_depth``/``rr_depth`` of a
+    ``path`` integrator, so that both render the same light transport."""
+    from .integrators import TimeboundIntegrator
+    integrator = scene.integrator()
+    if isinstance(integrator, TimeboundIntegrator):
+        o = integrator.options
+        return {name: getattr(o, name) for name in RenderOptions.names()
+                if name not in ("spp", "seed")}
+    text = str(integrator) if integrator is not None else ""
+    found = {}
+    for name in ("max_depth", "rr_depth"):
+        match = re.search(rf"{name}\s*=\s*(-?\d+)", text)
+        if match:
+            value = int(match.group(1))
+            found[name] = -1 if value >= 0xFFFFFFFF else value
+    return found
+
+
+def render(scene, budget: float | None = None, spp: int | None = None, seed: int = 0,
+           sensor: int = 0, progress=None, **options) -> Result:
+    """Render ``scene`` and return its best image by the deadline.
+
+    ``budget``: wall-clock seconds from this call to its return, not counting
+    the loading of a scene given as a file or dict (``None``: trace all
+    ``spp`` samples). ``spp``: the most samples per pixel to plan (default:
+    the scene's sampler). Further options: ``max_depth``, ``rr_depth``,
+    ``hide_emitters``, ``shadows``, ``policy``, ``wave_size``,
+    ``pool_capacity`` (see :class:`timebound.RenderOptions`); where not given,
+    the scene's own integrator settings apply.
+    """
+    scene = load(scene)
+    start = time.perf_counter()
+    unknown = set(options) - set(RenderOptions.names())
+    if unknown:
+        raise TypeError(f"render(): unknown option(s) {', '.join(sorted(unknown))}; "
+                        f"accepted: {', '.join(RenderOptions.names())}")
+    if isinstance(budget, int) and not isinstance(budget, bool):
+        budget = float(budget)
+    chosen = {**scene_options(scene), **options, "budget": budget, "spp": spp, "seed": seed}
+    opts = RenderOptions(**chosen)
+    sensors = scene.sensors()
+    if not sensors:
+        raise ValueError("render(): the scene has no sensor")
+    output = render_scene(scene, sensors[sensor], opts, start=start, progress=progress)
+    return Result(tensor=output.tensor, report=output.report)
+
+
+def warmup(scene, **options) -> Report:
+    """Compile the kernels a render of ``scene`` with these options will use
+    (and calibrate the cost model), so that the next render is warm."""
+    scene = load(scene)
+    options = {k: v for k, v in options.items() if k not in ("budget", "spp")}
+    last = None
+    for extra in ({"pool_capacity": 4096}, {"pool_capacity": 4096, "wave_size": 1024}):
+        last = render(scene, spp=1, **{**options, **extra}).report
+    return last

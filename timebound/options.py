@@ -1,0 +1,80 @@
+"""Render options: one validated record shared by the plugin, the Python API
+and the command line, so that every entry point refuses the same bad values
+with the same message."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields, replace
+
+SHADOW_MODES = ("deferred", "immediate")
+DEFAULT_POOL_CAPACITY = 1 << 19
+
+
+@dataclass(frozen=True)
+class RenderOptions:
+    """Everything the ``timebound`` integrator accepts.
+
+    ``budget`` is wall-clock seconds from the call of ``render()`` to its
+    return (``None``: no deadline, trace every planned sample). ``spp`` is the
+    most samples per pixel the render plans; a budget may cut it short.
+    ``max_depth``, ``rr_depth`` and ``hide_emitters`` mean what they mean for
+    Mitsuba's ``path``. ``wave_size`` is a hint for the largest wave (``None``:
+    the whole pool); ``pool_capacity`` bounds the number of ray records alive
+    at once, and with it the memory.
+    """
+
+    budget: float | None = None
+    spp: int | None = None
+    seed: int = 0
+    max_depth: int = -1
+    rr_depth: int = 5
+    hide_emitters: bool = False
+    shadows: str = "deferred"
+    policy: object = "weight"
+    wave_size: int | None = None
+    pool_capacity: int = DEFAULT_POOL_CAPACITY
+
+    def __post_init__(self):
+        _check_budget(self.budget)
+        _check_int("spp", self.spp, minimum=1, optional=True)
+        _check_int("seed", self.seed, minimum=0)
+        _check_int("max_depth", self.max_depth, minimum=-1)
+        _check_int("rr_depth", self.rr_depth, minimum=1)
+        if not isinstance(self.hide_emitters, bool):
+            raise ValueError(f"hide_emitters: expected true or false, got {self.hide_emitters!r}")
+        if self.shadows not in SHADOW_MODES:
+            raise ValueError(f"shadows: expected one of {', '.join(SHADOW_MODES)}, "
+                             f"got {self.shadows!r}")
+        _check_int("wave_size", self.wave_size, minimum=1, optional=True)
+        _check_int("pool_capacity", self.pool_capacity, minimum=1)
+        from .policies import resolve_policy
+        resolve_policy(self.policy)  # raises ValueError naming the accepted policies
+
+    def updated(self, **changes) -> "RenderOptions":
+        """A copy with the given fields changed (``None`` values are ignored)."""
+        return replace(self, **{k: v for k, v in changes.items() if v is not None})
+
+    @classmethod
+    def names(cls) -> tuple[str, ...]:
+        return tuple(f.name for f in fields(cls))
+
+
+def _check_budget(budget):
+    if budget is None:
+        return
+    if isinstance(budget, bool) or not isinstance(budget, (int, float)):
+        raise ValueError(f"budget: expected seconds as a number >= 0 (or none for no "
+                         f"deadline), got {budget!r}")
+    if math.isnan(budget) or budget < 0:
+        raise ValueError(f"budget: expected seconds as a number >= 0 (or none for no "
+                         f"deadline), got {budget!r}")
+
+
+def _check_int(name, value, minimum, optional=False):
+    if value is None and optional:
+        return
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ValueError(f"{name}: expected an integer >= {minimum}, got {value!r}")
+    if value < minimum:
+        raise ValueError(f"{name}: expected an integer >= {minimum}, got {value!r}")

@@ -1,0 +1,154 @@
+"""Policies: the order of work.
+
+A policy answers two questions, and nothing else:
+
+* which camera sample comes next: ``camera_sample(rank)`` maps the rank of a
+  camera sample (0, 1, 2, ... in the order they are born) to a pixel and the
+  index of the sample within that pixel;
+* which records go into the next wave when not all of them fit:
+  ``priority(records)`` gives each pool record a key (higher goes first) and
+  ``camera_priority(rank)`` the key of a camera sample not yet born. Camera
+  keys must not increase with rank: the scheduler takes unborn camera
+  samples in rank order.
+
+A policy knows the pool's fields (:class:`timebound.integrators.Records`) and
+nothing of kernels, time or the film. Write a new one by subclassing
+:class:`Policy` and overriding any of the three methods.
+"""
+
+from __future__ import annotations
+
+import drjit as dr
+import mitsuba as mi
+import numpy as np
+
+
+class Policy:
+    """Base policy: pass-major camera order (sample 0 of every pixel, then
+    sample 1, ...) in raster order, and every record equally urgent."""
+
+    name = "policy"
+
+    def prepare(self, width: int, height: int, spp: int, seed: int) -> None:
+        """Called once per render before the first wave."""
+        self.width, self.height, self.spp, self.seed = width, height, spp, seed
+        self.pixel_count = width * height
+        self._spp = dr.opaque(mi.UInt32, spp)
+        self._pixels = dr.opaque(mi.UInt32, self.pixel_count)
+        order = self.pixel_order()
+        self._order = None if order is None else mi.UInt32(np.ascontiguousarray(order, np.uint32))
+
+    def pixel_order(self) -> np.ndarray | None:
+        """Pixel indices in the order they are visited (``None``: raster)."""
+        return None
+
+    def _pixel_at(self, i: mi.UInt32) -> mi.UInt32:
+        return i if self._order is None else dr.gather(mi.UInt32, self._order, i)
+
+    def camera_sample(self, rank: mi.UInt32):
+        """(pixel index, sample index) of the camera sample of this rank."""
+        return self._pixel_at(rank % self._pixels), rank // self._pixels
+
+    def camera_priority(self, rank: np.ndarray) -> np.ndarray:
+        return np.zeros(len(rank), np.float32)
+
+    def priority(self, records) -> mi.Float:
+        return dr.zeros(mi.Float, dr.width(records.alive))
+
+    def __repr__(self):
+        return f"{type(self).__name__}()"
+
+
+class PixelMajor(Policy):
+    """Each pixel's samples one after another; older camera samples first, so
+    that a pixel's ray tree finishes before later pixels take the waves."""
+
+    def camera_sample(self, rank):
+        return self._pixel_at(rank // self._spp), rank % self._spp
+
+    def camera_priority(self, rank):
+        return -rank.astype(np.float64)
+
+    def priority(self, records):
+        return -mi.Float(records.rank)
+
+
+class ScanlinePolicy(PixelMajor):
+    """Tachyon's order: pixel after pixel in raster order, each traced to the
+    end of its ray tree. Under a deadline the bottom of the image stays empty."""
+
+    name = "scanline"
+
+
+class RandomPolicy(PixelMajor):
+    """Pixels in a random order (seeded), each traced to the end: under a
+    deadline the whole image is covered evenly, if sparsely."""
+
+    name = "random"
+
+    def pixel_order(self):
+        return np.random.default_rng(self.seed).permutation(self.pixel_count)
+
+
+def scrambled_zorder(width: int, height: int, seed: int) -> np.ndarray:
+    """A low-discrepancy pixel order: the Morton (Z-order) index read from its
+    coarsest digit up, each digit scrambled by a hash of the digits above it
+    (nested scrambling). Any prefix of the order is spread over the image:
+    the first four pixels fall in four quadrants, the first sixteen in
+    sixteen cells, and so on."""
+    levels = max(1, int(np.ceil(np.log2(max(width, height, 2)))))
+    y, x = np.divmod(np.arange(width * height, dtype=np.uint64), np.uint64(width))
+    key = np.zeros_like(x)
+    prefix = np.zeros_like(x)
+    salt = np.uint64((seed * 0x9E3779B97F4A7C15 + 0x632BE59BD9B4E019) & 0xFFFFFFFFFFFFFFFF)
+    for level in range(levels):
+        shift = np.uint64(levels - 1 - level)
+        digit = ((x >> shift) & np.uint64(1)) | (((y >> shift) & np.uint64(1)) << np.uint64(1))
+        h = (prefix * np.uint64(0xBF58476D1CE4E5B9) + salt + np.uint64(level)) & np.uint64(0xFFFFFFFFFFFFFFFF)
+        h ^= h >> np.uint64(31)
+        h = (h * np.uint64(0x94D049BB133111EB)) & np.uint64(0xFFFFFFFFFFFFFFFF)
+        h ^= h >> np.uint64(29)
+        key |= (digit ^ (h & np.uint64(3))) << np.uint64(2 * level)
+        prefix = (prefix << np.uint64(2)) | digit
+    return np.argsort(key, kind="stable")
+
+
+class ZOrderPolicy(Policy):
+    """Pass-major in a scrambled, bit-reversed Z-order: every pass covers the
+    image evenly, so any stopping point leaves an even spread of samples."""
+
+    name = "zorder"
+
+    def pixel_order(self):
+        return scrambled_zorder(self.width, self.height, self.seed)
+
+
+class WeightPolicy(ZOrderPolicy):
+    """Highest weight first, as in the priority-queue ray tracer: a camera
+    record weighs 1/(samples planned for its pixel) and a child inherits its
+    parent's weight times the BSDF weight. So all first hits of a pass go
+    before any bounce, and bright specular chains before dim diffuse ones."""
+
+    name = "weight"
+
+    def camera_priority(self, rank):
+        return np.full(len(rank), 1.0 / self.spp, np.float32)
+
+    def priority(self, records):
+        return dr.max(records.beta) * (1.0 / self.spp)
+
+
+BUILTIN_POLICIES = {cls.name: cls for cls in
+                    (WeightPolicy, ScanlinePolicy, RandomPolicy, ZOrderPolicy)}
+
+
+def resolve_policy(policy) -> Policy:
+    """A Policy instance from a built-in name, a Policy subclass or instance."""
+    if isinstance(policy, Policy):
+        return policy
+    if isinstance(policy, type) and issubclass(policy, Policy):
+        return policy()
+    if isinstance(policy, str) and policy in BUILTIN_POLICIES:
+        return BUILTIN_POLICIES[policy]()
+    raise ValueError(f"policy: expected one of {', '.join(BUILTIN_POLICIES)} or a "
+                     f"timebound.Policy, got {policy!r}")

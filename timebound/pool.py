@@ -1,0 +1,110 @@
+"""The pool: a fixed number of record slots, advanced one wave at a time.
+
+Memory is bounded by the capacity, never by the image or the spp: camera
+records are born inside a wave, in free slots, only when there is room.
+
+A wave runs in one of two ways:
+* in place, over every slot, when it takes every live record and fills every
+  free slot it can (the common case of a render with time to spare): no
+  gather, no scatter, the new records replace the old arrays;
+* on a subset of slots (a priority selection, or the tail of a render when
+  few records are left): the records are gathered, advanced, evaluated and
+  scattered back.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import drjit as dr
+import mitsuba as mi
+import numpy as np
+
+from .integrators.records import Records
+
+
+@dataclass
+class WaveResult:
+    """Counts of one wave, read back after it ran."""
+
+    lanes: int
+    camera: int
+    bounce: int
+    shadow: int
+    finished: int
+
+
+class Pool:
+    _spare: "Pool | None" = None
+
+    def __init__(self, capacity: int):
+        self.capacity = int(capacity)
+        self.records = Records.empty(self.capacity)
+        self.n_alive = 0
+
+    @classmethod
+    def acquire(cls, capacity: int) -> "Pool":
+        """An empty pool, reusing the last one's memory when the capacity
+        matches (allocating 500K slots costs several milliseconds, which a
+        20 ms budget cannot spare)."""
+        pool = cls._spare
+        if pool is None or pool.capacity != capacity:
+            cls._spare = None
+            return cls(capacity)
+        cls._spare = None
+        pool.records.alive = dr.zeros(mi.Bool, capacity)
+        pool.records.s_pending = dr.zeros(mi.Bool, capacity)
+        dr.make_opaque(pool.records.alive, pool.records.s_pending)
+        pool.n_alive = 0
+        return pool
+
+    def release(self) -> None:
+        """Hand the memory back for the next render's :meth:`acquire`."""
+        Pool._spare = self
+
+    def alive_mask(self) -> np.ndarray:
+        return self.records.alive.numpy()
+
+    def pending_shadows(self) -> int:
+        return int(dr.count(self.records.s_pending)[0]) if self.n_alive else 0
+
+    def advance_all(self, wave, n_new: int, next_rank: int, outputs) -> WaveResult:
+        """Advance every live record and give ``n_new`` free slots a camera
+        sample each (ranks ``next_rank`` onward, in slot order)."""
+        rec = self.records
+        free = ~rec.alive
+        before = dr.prefix_sum(mi.UInt32(free))
+        new = free & (before < dr.opaque(mi.UInt32, n_new))
+        rank = before + dr.opaque(mi.UInt32, next_rank)
+        out, counts = wave(rec, new, rank)
+        self.records = out
+        return self._finish(out, counts, outputs, lanes=self.capacity, n_new=n_new,
+                            n_bounce=self.n_alive)
+
+    def advance_slots(self, wave, slots: np.ndarray, n_existing: int, next_rank: int,
+                      outputs) -> WaveResult:
+        """Advance the records in ``slots[:n_existing]`` and give the free
+        slots ``slots[n_existing:]`` camera samples of ranks ``next_rank``..."""
+        lanes = len(slots)
+        index = mi.UInt32(np.ascontiguousarray(slots, np.uint32))
+        lane = dr.arange(mi.UInt32, lanes)
+        first_new = dr.opaque(mi.UInt32, n_existing)
+        new = lane >= first_new
+        rank = lane - first_new + dr.opaque(mi.UInt32, next_rank)
+        out, counts = wave(dr.gather(Records, self.records, index), new, rank)
+        result = self._finish(out, counts, outputs, lanes=lanes, n_new=lanes - n_existing,
+                              n_bounce=n_existing)
+        # The gathered records are gone by now: nothing else refers to the
+        # pool's arrays, so the scatter writes in place instead of copying them.
+        dr.scatter(self.records, out, index)
+        dr.eval(self.records)
+        return result
+
+    def _finish(self, out, counts, outputs, lanes, n_new, n_bounce) -> WaveResult:
+        shadows, finished = counts
+        dr.eval(out, outputs)
+        n_shadow = int(dr.sum(shadows)[0])
+        n_finished = int(dr.sum(finished)[0])
+        self.n_alive = self.n_alive + n_new - n_finished
+        return WaveResult(lanes=lanes, camera=n_new, bounce=n_bounce,
+                          shadow=n_shadow, finished=n_finished)

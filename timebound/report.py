@@ -1,0 +1,67 @@
+"""What a render did, for the user and for benchmarks."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass, field
+
+
+@dataclass
+class Report:
+    """Budget and time (seconds), work done, and whether it finished.
+
+    ``elapsed`` runs from the call of ``render()`` to its return; ``overshoot``
+    is ``max(0, elapsed - budget)``. ``completed`` is true when every planned
+    camera sample was traced to the end of its path and no shadow ray is left
+    pending. ``cold`` is true when this render compiled kernels (the first in a
+    process pays about a quarter of a second; :func:`timebound.warmup` pays it
+    ahead).
+    """
+
+    budget: float | None
+    elapsed: float = 0.0
+    completed: bool = False
+    cold: bool = False
+    interrupted: bool = False
+    waves: int = 0
+    wave_sizes: list = field(default_factory=list)
+    rays: dict = field(default_factory=lambda: {"camera": 0, "bounce": 0, "shadow": 0})
+    samples_planned: int = 0
+    samples_traced: int = 0
+    paths_in_flight: int = 0
+    shadows_pending: int = 0
+    width: int = 0
+    height: int = 0
+    spp: int = 0
+    policy: str = ""
+    shadows: str = ""
+    cost_model: dict = field(default_factory=dict)
+    develop_time: float = 0.0
+
+    @property
+    def overshoot(self) -> float:
+        if self.budget is None or math.isinf(self.budget):
+            return 0.0
+        return max(0.0, self.elapsed - self.budget)
+
+    @property
+    def rays_total(self) -> int:
+        return sum(self.rays.values())
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["overshoot"] = self.overshoot
+        return d
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), indent=2)
+
+    def summary(self) -> str:
+        budget = "none" if self.budget is None else f"{self.budget:.3f} s"
+        return (f"{self.width}x{self.height}, budget {budget}, elapsed {self.elapsed:.3f} s"
+                f" (overshoot {self.overshoot * 1e3:.1f} ms), {self.waves} waves, "
+                f"{self.samples_traced}/{self.samples_planned} camera samples, rays: "
+                + ", ".join(f"{k} {v}" for k, v in self.rays.items())
+                + (", completed" if self.completed else ", cut by the deadline")
+                + (", cold kernels" if self.cold else ""))

@@ -1,0 +1,238 @@
+"""The scheduler: waves until the work is done or the deadline comes.
+
+It owns time and nothing else: which records go next is the policy's call,
+what a wave computes is the integrator's. Each wave is timed after
+``dr.sync_thread()`` (Dr.Jit's LLVM backend returns before the work is done)
+and fed to the cost model, which sizes the next wave to fit the time left
+minus the time develop will need. Waves are never preempted, so the last
+wave bounds the overshoot.
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+import threading
+import time
+from dataclasses import dataclass
+
+import drjit as dr
+import mitsuba as mi
+import numpy as np
+
+from .costmodel import LinearCost, default_develop_cost, default_wave_cost
+from .integrators.wave import CameraSetup, WaveSettings, run_wave
+from .options import RenderOptions
+from .policies import resolve_policy
+from .pool import Pool
+from .report import Report
+
+#: Smallest wave worth launching under a deadline.
+MIN_WAVE = 256
+#: First waves under a deadline, before the cost model has data.
+PROBE_WAVE = 4096
+#: Below this share of live slots, a wave runs on the live slots only.
+IN_PLACE_MIN_USE = 0.6
+
+#: Cost models live for the process, one per (scene, kind of wave).
+_costs: dict[tuple, LinearCost] = {}
+
+
+def _cost(scene: mi.Scene, kind: str) -> LinearCost:
+    prior = default_develop_cost if kind == "develop" else default_wave_cost
+    return _costs.setdefault((id(scene), kind), prior())
+
+
+@dataclass
+class RenderOutput:
+    tensor: mi.TensorXf
+    report: Report
+
+
+class _Interrupt:
+    """Turns Ctrl-C into a request to stop after the current wave, so that a
+    wave is never left half-applied and the partial image is kept."""
+
+    def __init__(self):
+        self.requested = False
+        self._previous = None
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread():
+            self._previous = signal.signal(signal.SIGINT, self._handle)
+        return self
+
+    def _handle(self, *_):
+        self.requested = True
+
+    def __exit__(self, *exc):
+        if self._previous is not None:
+            signal.signal(signal.SIGINT, self._previous)
+
+
+def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
+                 start: float | None = None, progress=None) -> RenderOutput:
+    """Render ``sensor``'s view of ``scene`` under ``options``. ``start`` is
+    the ``time.perf_counter()`` at which the caller's clock started."""
+    start = time.perf_counter() if start is None else start
+    budget = options.budget
+    deadline = math.inf if budget is None or math.isinf(budget) else start + budget
+
+    film = sensor.film()
+    film.prepare([])
+    block = film.create_block()
+    width, height = (int(v) for v in film.crop_size())
+    spp = options.spp or sensor.sampler().sample_count()
+    total = width * height * spp
+    policy = resolve_policy(options.policy)
+    policy.prepare(width, height, spp, options.seed)
+    camera = CameraSetup(sensor, options.seed)
+    settings = WaveSettings(max_depth=options.max_depth, rr_depth=options.rr_depth,
+                            hide_emitters=options.hide_emitters,
+                            deferred=options.shadows == "deferred")
+    capacity = max(1, min(options.pool_capacity, total))
+    largest_wave = min(options.wave_size or capacity, capacity)
+    pool = Pool.acquire(capacity)
+    report = Report(budget=budget, width=width, height=height, spp=spp,
+                    samples_planned=total, policy=getattr(policy, "name", type(policy).__name__),
+                    shadows=options.shadows)
+    develop_cost = _cost(scene, "develop")
+
+    def wave(rec, new, rank):
+        pixel, sample = policy.camera_sample(dr.select(new, rank, 0))
+        return run_wave(scene, camera, rec, new, pixel, sample, rank, block, settings)
+
+    kernels = _KernelLog()
+    next_rank = 0
+    with _Interrupt() as interrupt, kernels:
+        while not interrupt.requested:
+            n_camera = min(capacity - pool.n_alive, total - next_rank)
+            candidates = pool.n_alive + n_camera
+            if candidates == 0:
+                break
+            time_left = deadline - time.perf_counter()
+            kind, lanes = _plan_wave(scene, capacity, largest_wave, candidates, pool.n_alive,
+                                     time_left, develop_cost, deadline != math.inf)
+            if lanes == 0:
+                break
+            t0 = time.perf_counter()
+            if kind == "in_place":
+                result = pool.advance_all(wave, n_camera, next_rank, block.tensor())
+            else:
+                slots, n_existing = _select(pool, policy, lanes, n_camera, next_rank)
+                result = pool.advance_slots(wave, slots, n_existing, next_rank, block.tensor())
+            dr.sync_thread()
+            seconds = time.perf_counter() - t0
+            if not kernels.compiled_since_last():
+                _cost(scene, kind).update(result.lanes, seconds)
+            next_rank += result.camera
+            report.waves += 1
+            report.wave_sizes.append(result.lanes)
+            report.rays["camera"] += result.camera
+            report.rays["bounce"] += result.bounce
+            report.rays["shadow"] += result.shadow
+            if progress is not None:
+                progress(next_rank / total if deadline == math.inf
+                         else min(1.0, (time.perf_counter() - start) / budget))
+        report.interrupted = interrupt.requested
+
+        t_develop = time.perf_counter()
+        report.paths_in_flight = pool.n_alive
+        report.shadows_pending = pool.pending_shadows()
+        tensor = develop(film, block, pool)
+        report.develop_time = time.perf_counter() - t_develop
+        if not kernels.compiled_since_last():
+            develop_cost.update(pool.n_alive, report.develop_time)
+    pool.release()
+    report.samples_traced = next_rank
+    report.completed = next_rank == total and pool.n_alive == 0
+    report.cold = kernels.compiled
+    report.cost_model = {kind: model.as_dict() for (key, kind), model in _costs.items()
+                         if key == id(scene)}
+    report.elapsed = time.perf_counter() - start
+    return RenderOutput(tensor=tensor, report=report)
+
+
+def _plan_wave(scene, capacity, largest_wave, candidates, n_alive, time_left,
+               develop_cost, has_deadline):
+    """(kind, lanes) of the next wave; lanes 0 when none fits the deadline.
+
+    A wave of ``l`` lanes must leave time for develop, which splats every
+    path still in flight: ``wave(l) + develop(n_alive + l) <= time_left``.
+    """
+    if not has_deadline:
+        if largest_wave >= capacity and candidates >= IN_PLACE_MIN_USE * capacity:
+            return "in_place", capacity
+        return "subset", min(candidates, largest_wave)
+    in_place = _cost(scene, "in_place")
+    if (largest_wave >= capacity and candidates >= IN_PLACE_MIN_USE * capacity
+            and in_place.samples >= 1
+            and in_place.upper(capacity) + develop_cost.upper(capacity) <= time_left):
+        return "in_place", capacity
+    subset = _cost(scene, "subset")
+    room = time_left - develop_cost.upper(n_alive) - 2.0 * subset.spread
+    per_lane = subset.per_lane * 1.05 + develop_cost.per_lane * 1.05
+    lanes = int(max(0.0, room / 1.05 - subset.fixed) / per_lane) if per_lane > 0 else 0
+    lanes = min(lanes, candidates, largest_wave)
+    if subset.samples < 3:
+        # Until the model has seen a few waves, probe with small ones.
+        lanes = min(lanes, PROBE_WAVE << (2 * subset.samples))
+    if lanes < min(MIN_WAVE, candidates):
+        return "subset", 0
+    return "subset", lanes
+
+
+def _select(pool: Pool, policy, lanes: int, n_camera: int, next_rank: int):
+    """Slots for a wave of ``lanes`` lanes: live records first, then free
+    slots for camera samples; by the policy's priority when not all fit."""
+    alive = pool.alive_mask()
+    live_slots = np.flatnonzero(alive)
+    free_slots = np.flatnonzero(~alive)[:n_camera]
+    if lanes < len(live_slots) + n_camera:
+        keys_live = policy.priority(pool.records).numpy()[live_slots]
+        keys_cam = np.asarray(policy.camera_priority(
+            np.arange(next_rank, next_rank + n_camera, dtype=np.int64)))
+        keys = np.concatenate([keys_live.astype(np.float64), keys_cam.astype(np.float64)])
+        top = np.argpartition(-keys, lanes - 1)[:lanes]
+        live_slots = live_slots[np.sort(top[top < len(live_slots)])]
+        free_slots = free_slots[:lanes - len(live_slots)]
+    return np.concatenate([live_slots, free_slots]), len(live_slots)
+
+
+def develop(film: mi.Film, block: mi.ImageBlock, pool: Pool) -> mi.TensorXf:
+    """Normalise the film; paths still in flight count with what they have
+    gathered so far (their camera sample was traced)."""
+    film.prepare([])
+    film.put_block(block)
+    if pool.n_alive:
+        rec = pool.records
+        live = film.create_block()
+        live.put(rec.pos, mi.Color0f(), dr.select(rec.valid, rec.L, 0.0),
+                 dr.select(rec.valid, 1.0, 0.0), 1.0, rec.alive)
+        film.put_block(live)
+    tensor = film.develop()
+    dr.eval(tensor)
+    dr.sync_thread()
+    return tensor
+
+
+class _KernelLog:
+    """Tells whether kernels were compiled (not found in a cache), so that
+    compile time neither pollutes the cost model nor goes unreported."""
+
+    def __enter__(self):
+        self._was_on = dr.flag(dr.JitFlag.KernelHistory)
+        dr.kernel_history()  # drop older entries
+        dr.set_flag(dr.JitFlag.KernelHistory, True)
+        self.compiled = False
+        return self
+
+    def compiled_since_last(self) -> bool:
+        fresh = any(e.get("type") == dr.KernelType.JIT and not e.get("cache_hit")
+                    and not e.get("cache_disk") for e in dr.kernel_history())
+        self.compiled |= fresh
+        return fresh
+
+    def __exit__(self, *exc):
+        self.compiled_since_last()
+        dr.set_flag(dr.JitFlag.KernelHistory, self._was_on)
