@@ -22,7 +22,7 @@ def options_from_properties(props: mi.Properties) -> RenderOptions:
     defaults = RenderOptions()
     values = {}
     for name in PROPERTIES:
-        if props.has_property(name):
+        if name in props:
             values[name] = props.get(name)
     if values.get("budget") is not None and isinstance(values["budget"], int) \
             and not isinstance(values["budget"], bool):

@@ -218,3 +218,14 @@ def run_wave(scene: mi.Scene, camera: CameraSetup, rec: Records, new: mi.Bool,
         s_pending=new_pending,
     )
     return out, (shadows, mi.UInt32(finished))
+
+
+def run_shadow_wave(scene: mi.Scene, rec: Records):
+    """Trace only the pending shadow rays of these records, taking back the
+    light of those that are blocked. Used to settle deferred shadows when no
+    further bounce will come (the deadline), at a fraction of a wave's cost.
+    Returns (L, s_pending) for the lanes."""
+    s_ray = mi.Ray3f(rec.s_o, rec.s_d, rec.s_tmax, 0.0, mi.Color0f())
+    blocked = scene.ray_test(s_ray, rec.s_pending)
+    L = dr.select(blocked, rec.L - rec.s_c, rec.L)
+    return L, dr.zeros(mi.Bool, dr.width(rec.s_pending))

@@ -49,16 +49,31 @@ def load(scene) -> mi.Scene:
     if isinstance(scene, mi.Scene):
         return scene
     if isinstance(scene, dict):
-        return mi.load_dict(scene)
+        return _unwrap_option_errors(mi.load_dict, scene)
     if isinstance(scene, (str, os.PathLike)):
         path = Path(scene)
         if not path.exists():
             raise FileNotFoundError(f"{path}: no such scene file")
         if path.suffix.lower() == ".xml":
-            return mi.load_file(str(path))
+            return _unwrap_option_errors(mi.load_file, str(path))
         raise ValueError(f"{path}: unsupported scene format {path.suffix!r} (expected .xml)")
     raise TypeError(f"expected an mi.Scene, a scene dict or a file path, got "
                     f"{type(scene).__name__}")
+
+
+def _unwrap_option_errors(loader, source):
+    """Mitsuba's loader wraps the plugin's ValueError (a bad property) in a
+    RuntimeError with a traceback; give the user the ValueError itself."""
+    try:
+        return loader(source)
+    except RuntimeError as error:
+        message = str(error)
+        marker = "ValueError: "
+        if marker in message:
+            detail = message[message.rindex(marker) + len(marker):].strip()
+            where = f"{source}: " if isinstance(source, str) else ""
+            raise ValueError(f"{where}integrator 'timebound': {detail}") from None
+        raise
 
 
 def scene_options(scene: mi.Scene) -> dict:
@@ -111,11 +126,17 @@ def render(scene, budget: float | None = None, spp: int | None = None, seed: int
 
 
 def warmup(scene, **options) -> Report:
-    """Compile the kernels a render of ``scene`` with these options will use
-    (and calibrate the cost model), so that the next render is warm."""
+    """Compile the kernels a render of ``scene`` with these options will use,
+    fault in the pool's memory and calibrate the cost model, so that the next
+    render is warm. Takes about as long as one full wave plus compilation."""
     scene = load(scene)
     options = {k: v for k, v in options.items() if k not in ("budget", "spp")}
-    last = None
-    for extra in ({"pool_capacity": 4096}, {"pool_capacity": 4096, "wave_size": 1024}):
-        last = render(scene, spp=1, **{**options, **extra}).report
-    return last
+    capacity = options.get("pool_capacity", RenderOptions().pool_capacity)
+    film = scene.sensors()[0].film()
+    pixels = int(film.crop_size()[0]) * int(film.crop_size()[1])
+    spp = max(1, -(-capacity // pixels))
+    # Full in-place waves and the subset waves of the tail, then waves
+    # chosen by the policy's priority, then a wave stopped by a deadline.
+    render(scene, spp=spp, **options)
+    render(scene, spp=spp, **{**options, "wave_size": max(1, capacity // 8)})
+    return render(scene, spp=spp, budget=0.05, **options).report

@@ -135,7 +135,7 @@ class WeightPolicy(ZOrderPolicy):
         return np.full(len(rank), 1.0 / self.spp, np.float32)
 
     def priority(self, records):
-        return dr.max(records.beta) * (1.0 / self.spp)
+        return dr.max(records.beta) / mi.Float(self._spp)
 
 
 BUILTIN_POLICIES = {cls.name: cls for cls in

@@ -21,6 +21,7 @@ import mitsuba as mi
 import numpy as np
 
 from .integrators.records import Records
+from .integrators.wave import run_shadow_wave
 
 
 @dataclass
@@ -68,6 +69,22 @@ class Pool:
     def pending_shadows(self) -> int:
         return int(dr.count(self.records.s_pending)[0]) if self.n_alive else 0
 
+    def pending_slots(self) -> np.ndarray:
+        return np.flatnonzero(self.records.s_pending.numpy())
+
+    def settle_shadows(self, scene, slots: np.ndarray) -> int:
+        """Trace the pending shadow rays of ``slots`` (paths stay where they
+        are). Returns the number traced."""
+        if len(slots) == 0:
+            return 0
+        index = mi.UInt32(np.ascontiguousarray(slots, np.uint32))
+        L, pending = run_shadow_wave(scene, dr.gather(Records, self.records, index))
+        dr.eval(L, pending)
+        dr.scatter(self.records.L, L, index)
+        dr.scatter(self.records.s_pending, pending, index)
+        dr.eval(self.records.L, self.records.s_pending)
+        return len(slots)
+
     def advance_all(self, wave, n_new: int, next_rank: int, outputs) -> WaveResult:
         """Advance every live record and give ``n_new`` free slots a camera
         sample each (ranks ``next_rank`` onward, in slot order)."""
@@ -102,7 +119,9 @@ class Pool:
 
     def _finish(self, out, counts, outputs, lanes, n_new, n_bounce) -> WaveResult:
         shadows, finished = counts
-        dr.eval(out, outputs)
+        # Evaluate the per-lane counts with the wave: reduced later, unevaluated,
+        # they would be recomputed from the wave's inputs in a second kernel.
+        dr.eval(out, outputs, shadows, finished)
         n_shadow = int(dr.sum(shadows)[0])
         n_finished = int(dr.sum(finished)[0])
         self.n_alive = self.n_alive + n_new - n_finished

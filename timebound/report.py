@@ -26,6 +26,7 @@ class Report:
     interrupted: bool = False
     waves: int = 0
     wave_sizes: list = field(default_factory=list)
+    wave_times: list = field(default_factory=list)
     rays: dict = field(default_factory=lambda: {"camera": 0, "bounce": 0, "shadow": 0})
     samples_planned: int = 0
     samples_traced: int = 0

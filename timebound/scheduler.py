@@ -39,7 +39,7 @@ _costs: dict[tuple, LinearCost] = {}
 
 
 def _cost(scene: mi.Scene, kind: str) -> LinearCost:
-    prior = default_develop_cost if kind == "develop" else default_wave_cost
+    prior = default_develop_cost if kind.startswith("finish") else default_wave_cost
     return _costs.setdefault((id(scene), kind), prior())
 
 
@@ -90,13 +90,13 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
     settings = WaveSettings(max_depth=options.max_depth, rr_depth=options.rr_depth,
                             hide_emitters=options.hide_emitters,
                             deferred=options.shadows == "deferred")
-    capacity = max(1, min(options.pool_capacity, total))
+    capacity = options.pool_capacity
     largest_wave = min(options.wave_size or capacity, capacity)
     pool = Pool.acquire(capacity)
     report = Report(budget=budget, width=width, height=height, spp=spp,
                     samples_planned=total, policy=getattr(policy, "name", type(policy).__name__),
                     shadows=options.shadows)
-    develop_cost = _cost(scene, "develop")
+    develop_cost = _cost(scene, "finish-" + options.shadows)
 
     def wave(rec, new, rank):
         pixel, sample = policy.camera_sample(dr.select(new, rank, 0))
@@ -128,6 +128,7 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
             next_rank += result.camera
             report.waves += 1
             report.wave_sizes.append(result.lanes)
+            report.wave_times.append(seconds)
             report.rays["camera"] += result.camera
             report.rays["bounce"] += result.bounce
             report.rays["shadow"] += result.shadow
@@ -136,13 +137,17 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
                          else min(1.0, (time.perf_counter() - start) / budget))
         report.interrupted = interrupt.requested
 
-        t_develop = time.perf_counter()
+        # Finish: settle deferred shadows still pending, then develop. Its
+        # cost grows with the paths in flight and was reserved above.
+        t_finish = time.perf_counter()
         report.paths_in_flight = pool.n_alive
+        if pool.n_alive and settings.deferred:
+            report.rays["shadow"] += pool.settle_shadows(scene, pool.pending_slots())
         report.shadows_pending = pool.pending_shadows()
         tensor = develop(film, block, pool)
-        report.develop_time = time.perf_counter() - t_develop
+        report.develop_time = time.perf_counter() - t_finish
         if not kernels.compiled_since_last():
-            develop_cost.update(pool.n_alive, report.develop_time)
+            develop_cost.update(report.paths_in_flight, report.develop_time)
     pool.release()
     report.samples_traced = next_rank
     report.completed = next_rank == total and pool.n_alive == 0
@@ -157,8 +162,9 @@ def _plan_wave(scene, capacity, largest_wave, candidates, n_alive, time_left,
                develop_cost, has_deadline):
     """(kind, lanes) of the next wave; lanes 0 when none fits the deadline.
 
-    A wave of ``l`` lanes must leave time for develop, which splats every
-    path still in flight: ``wave(l) + develop(n_alive + l) <= time_left``.
+    A wave of ``l`` lanes must leave time to finish (settle the deferred
+    shadows and develop, splatting every path still in flight), which grows
+    with the paths in flight: ``wave(l) + finish(n_alive + l) <= time_left``.
     """
     if not has_deadline:
         if largest_wave >= capacity and candidates >= IN_PLACE_MIN_USE * capacity:

@@ -1,0 +1,84 @@
+"""Shared test helpers: small scenes, and the statistical comparison of two
+renderers' per-pixel means over independent seeds."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import timebound  # noqa: F401  (sets the variant, registers the plugin)
+import mitsuba as mi
+
+SCENES = Path(__file__).resolve().parents[1] / "scenes"
+SHARED = Path(__file__).resolve().parents[2] / "shared"
+
+
+def shipped(name: str, **params) -> mi.Scene:
+    """A scene of ``scenes/`` at test size (XML defaults overridden)."""
+    return mi.load_file(str(SCENES / name), **{k: str(v) for k, v in params.items()})
+
+
+def mirror_glass_scene(res: int = 24) -> dict:
+    """Point lights, a mirror sphere, a glass sphere and a diffuse floor."""
+    return {
+        "type": "scene",
+        "sensor": {
+            "type": "perspective", "fov": 45,
+            "to_world": mi.ScalarTransform4f().look_at(origin=[0, 1.5, 5], target=[0, 0.6, 0],
+                                                         up=[0, 1, 0]),
+            "film": {"type": "hdrfilm", "width": res, "height": res, "pixel_format": "rgb",
+                     "rfilter": {"type": "gaussian"}},
+            "sampler": {"type": "independent", "sample_count": 16},
+        },
+        "mirror": {"type": "sphere", "center": [-1.0, 0.7, 0], "radius": 0.7,
+                   "bsdf": {"type": "conductor"}},
+        "glass": {"type": "sphere", "center": [1.0, 0.7, 0.3], "radius": 0.7,
+                  "bsdf": {"type": "dielectric", "int_ior": 1.5}},
+        "floor": {"type": "rectangle",
+                  "to_world": mi.ScalarTransform4f().rotate([1, 0, 0], -90).scale(6),
+                  "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.6, 0.6, 0.5]}}},
+        "light1": {"type": "point", "position": [-2, 4, 3], "intensity": {"type": "rgb", "value": 30}},
+        "light2": {"type": "spot", "to_world": mi.ScalarTransform4f().look_at(
+            origin=[3, 4, 1], target=[0, 0, 0], up=[0, 1, 0]),
+            "intensity": {"type": "rgb", "value": 40}, "cutoff_angle": 40},
+    }
+
+
+def per_seed_means(render_one, seeds) -> np.ndarray:
+    """Stack of images, one per seed: shape (seeds, H, W, 3)."""
+    return np.stack([np.asarray(render_one(seed), dtype=np.float64)[..., :3] for seed in seeds])
+
+
+def compare_means(a: np.ndarray, b: np.ndarray, z_max: float = 4.5,
+                  outlier_share: float = 0.01, mean_rel: float = 0.01):
+    """Do two stacks of independent renders (seeds x H x W x 3) estimate the
+    same image? Per pixel and channel, Welch's statistic
+    ``z = (mean_a - mean_b) / sqrt(var_a/n_a + var_b/n_b)`` uses the
+    variance measured over the seeds. With n = 8 seeds per side a |z| above
+    4.5 has a probability below 0.1% for matching means, so more than 1% of
+    such values (with a floor of two, so that one firefly cannot decide) is a
+    real difference; and the mean intensities must agree within 1%. Returns
+    a dict of the figures for the failure message."""
+    na, nb = len(a), len(b)
+    mean_a, mean_b = a.mean(0), b.mean(0)
+    se = np.sqrt(a.var(0, ddof=1) / na + b.var(0, ddof=1) / nb)
+    diff = np.abs(mean_a - mean_b)
+    degenerate = se == 0
+    z = np.where(degenerate, np.where(diff > 1e-6 * (1 + np.abs(mean_b)), np.inf, 0.0),
+                 diff / np.where(degenerate, 1, se))
+    outliers = int(np.count_nonzero(z > z_max))
+    allowed = max(2, int(outlier_share * z.size))
+    rel = abs(mean_a.mean() - mean_b.mean()) / max(mean_b.mean(), 1e-12)
+    figures = {"outliers": outliers, "allowed": allowed, "max_z": float(z.max()),
+               "mean_rel_diff": float(rel)}
+    return outliers <= allowed and rel <= mean_rel, figures
+
+
+@pytest.fixture(scope="session")
+def path_integrator():
+    def make(max_depth=-1, hide_emitters=False):
+        return mi.load_dict({"type": "path", "max_depth": max_depth,
+                             "hide_emitters": hide_emitters})
+    return make

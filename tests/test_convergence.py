@@ -1,0 +1,70 @@
+"""With no budget, timebound converges to what Mitsuba's path converges to."""
+
+import numpy as np
+import pytest
+
+import mitsuba as mi
+import timebound
+
+from conftest import compare_means, mirror_glass_scene, per_seed_means, shipped
+
+SEEDS = range(8)
+SPP = 32
+
+
+def _timebound_stack(scene, **options):
+    return per_seed_means(lambda s: timebound.render(scene, spp=SPP, seed=s, **options).image,
+                          SEEDS)
+
+
+def _path_stack(scene, integrator):
+    return per_seed_means(lambda s: mi.render(scene, integrator=integrator, spp=SPP,
+                                              seed=1000 + s), SEEDS)
+
+
+CASES = {
+    "cornell-box (area light)": (lambda: shipped("cornell-box.xml", res=24), 8),
+    "mirror, glass, point and spot lights": (lambda: mi.load_dict(mirror_glass_scene()), 8),
+    "environment and sun, rgba film, box filter": (lambda: shipped("env-lit.xml", res_x=24,
+                                                                    res_y=18), 6),
+}
+
+
+@pytest.mark.parametrize("case", CASES)
+@pytest.mark.parametrize("shadows", ["deferred", "immediate"])
+def test_converges_to_path(case, shadows, path_integrator):
+    make, max_depth = CASES[case]
+    scene = make()
+    ours = _timebound_stack(scene, max_depth=max_depth, shadows=shadows)
+    theirs = _path_stack(scene, path_integrator(max_depth))
+    assert np.isfinite(ours).all()
+    same, figures = compare_means(ours, theirs)
+    assert same, figures
+
+
+def test_the_comparison_detects_a_different_estimator(path_integrator):
+    """The statistical test has power: cutting paths at depth 2 (direct light
+    only) is caught on the Cornell box."""
+    scene = shipped("cornell-box.xml", res=24)
+    ours = _timebound_stack(scene, max_depth=2)
+    theirs = _path_stack(scene, path_integrator(8))
+    same, figures = compare_means(ours, theirs)
+    assert not same, figures
+
+
+def test_hide_emitters_matches_path(path_integrator):
+    scene = shipped("cornell-box.xml", res=24)
+    ours = _timebound_stack(scene, max_depth=8, hide_emitters=True)
+    theirs = _path_stack(scene, path_integrator(8, hide_emitters=True))
+    same, figures = compare_means(ours, theirs)
+    assert same, figures
+
+
+def test_deferred_and_immediate_agree_to_float_precision():
+    """Same seed, same random numbers: deferring a shadow ray only moves when
+    its light is taken back, so the two images differ by rounding alone."""
+    scene = mi.load_dict(mirror_glass_scene())
+    a = timebound.render(scene, spp=8, seed=3, shadows="deferred").image
+    b = timebound.render(scene, spp=8, seed=3, shadows="immediate").image
+    assert np.abs(a - b).max() <= 1e-5 * max(1.0, float(np.abs(b).max()))
+    assert np.abs(b).max() > 0

@@ -1,0 +1,31 @@
+import numpy as np
+import pytest
+
+from timebound import metrics
+
+
+def test_metrics_on_known_images():
+    ref = np.full((4, 4, 3), 0.5)
+    img = ref + 0.1
+    assert metrics.mse(img, ref) == pytest.approx(0.01)
+    assert metrics.rmse(img, ref) == pytest.approx(0.1)
+    assert metrics.relmse(img, ref) == pytest.approx(0.01 / (0.25 + 0.01))
+    assert metrics.psnr(img, ref) == pytest.approx(10 * np.log10(0.25 / 0.01))
+    assert metrics.psnr(ref, ref) == float("inf")
+
+
+def test_relmse_trim_drops_the_worst_pixels():
+    ref = np.zeros((10, 10, 3))
+    img = np.zeros((10, 10, 3))
+    img[0, 0] = 100.0
+    assert metrics.relmse(img, ref) > 0
+    assert metrics.relmse(img, ref, trim=0.01) == 0
+
+
+def test_metrics_refuse_bad_input():
+    with pytest.raises(ValueError, match="shape"):
+        metrics.mse(np.zeros((2, 2, 3)), np.zeros((2, 3, 3)))
+    bad = np.zeros((2, 2, 3))
+    bad[0, 0, 0] = np.nan
+    with pytest.raises(ValueError, match="NaN"):
+        metrics.relmse(bad, np.zeros((2, 2, 3)))

@@ -1,0 +1,97 @@
+"""Command line: ``timebound render`` and ``timebound demo``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+
+def _progress_bar(enabled: bool):
+    if not enabled:
+        return None, lambda: None
+    from tqdm import tqdm
+    bar = tqdm(total=1000, unit="‰", leave=False, file=sys.stderr,
+               bar_format="{l_bar}{bar}| {elapsed}")
+
+    def update(fraction):
+        bar.n = int(1000 * fraction)
+        bar.refresh()
+    return update, bar.close
+
+
+def _add_render_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--budget", type=float, default=None,
+                   help="seconds from the start of the render to its return (default: none)")
+    p.add_argument("--spp", type=int, default=None,
+                   help="most samples per pixel to plan (default: the scene's sampler)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--policy", default=None, help="weight (default), scanline, random, zorder")
+    p.add_argument("--shadows", default=None, choices=["deferred", "immediate"])
+    p.add_argument("--max-depth", type=int, default=None)
+    p.add_argument("--warmup", action="store_true",
+                   help="compile the kernels before the clock starts")
+
+
+def _render_kwargs(args) -> dict:
+    kwargs = {"budget": args.budget, "spp": args.spp, "seed": args.seed}
+    for name in ("policy", "shadows", "max_depth"):
+        value = getattr(args, name)
+        if value is not None:
+            kwargs[name] = value
+    return kwargs
+
+
+def cmd_render(args) -> int:
+    import timebound
+    scene = timebound.load(args.scene)
+    kwargs = _render_kwargs(args)
+    if args.warmup:
+        timebound.warmup(scene, **{k: v for k, v in kwargs.items() if k not in ("budget", "spp", "seed")})
+    update, close = _progress_bar(not args.quiet and sys.stderr.isatty())
+    try:
+        result = timebound.render(scene, progress=update, **kwargs)
+    finally:
+        close()
+    out = Path(args.output)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    result.save(out)
+    if args.report:
+        Path(args.report).write_text(result.report.to_json())
+    print(f"{out}: {result.report.summary()}")
+    return 130 if result.report.interrupted else 0
+
+
+def cmd_demo(args) -> int:
+    from .demo import run_demo
+    return run_demo(Path(args.output), budget=args.budget)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="timebound", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("render", help="render a scene under a deadline")
+    p.add_argument("scene", help="scene file (Mitsuba .xml)")
+    p.add_argument("-o", "--output", default="out.exr", help="image file: .exr or .png")
+    p.add_argument("--report", default=None, help="write the render report as JSON here")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    _add_render_options(p)
+    p.set_defaults(run=cmd_render)
+
+    p = sub.add_parser("demo", help="render a shipped scene under a deadline and compare "
+                                    "with Mitsuba's path at equal time")
+    p.add_argument("-o", "--output", default="out/demo", help="folder for images and report")
+    p.add_argument("--budget", type=float, default=0.5)
+    p.set_defaults(run=cmd_demo)
+
+    args = parser.parse_args(argv)
+    try:
+        return args.run(args)
+    except (ValueError, FileNotFoundError, TypeError) as error:
+        print(f"timebound: error: {error}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

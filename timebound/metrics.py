@@ -1,0 +1,52 @@
+"""Image error against a reference: MSE, RMSE, relMSE, PSNR.
+
+Each takes H x W x C numpy arrays (linear radiance) and refuses arrays of
+different shapes or with NaN/Inf, which would make any figure meaningless.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def _check(image, reference) -> tuple[np.ndarray, np.ndarray]:
+    image = np.asarray(image, dtype=np.float64)
+    reference = np.asarray(reference, dtype=np.float64)
+    if image.shape != reference.shape:
+        raise ValueError(f"image shape {image.shape} differs from reference shape "
+                         f"{reference.shape}")
+    for name, a in (("image", image), ("reference", reference)):
+        if not np.isfinite(a).all():
+            raise ValueError(f"{name} contains {np.count_nonzero(~np.isfinite(a))} NaN or "
+                             f"Inf values")
+    return image, reference
+
+
+def mse(image, reference) -> float:
+    image, reference = _check(image, reference)
+    return float(np.mean((image - reference) ** 2))
+
+
+def rmse(image, reference) -> float:
+    return float(np.sqrt(mse(image, reference)))
+
+
+def relmse(image, reference, epsilon: float = 0.01, trim: float = 0.0) -> float:
+    """Mean of (image - reference)^2 / (reference^2 + epsilon); ``trim``
+    drops that fraction of the largest per-pixel errors (0.001 drops the
+    top 0.1%, as equal-time comparisons often do)."""
+    image, reference = _check(image, reference)
+    error = (image - reference) ** 2 / (reference ** 2 + epsilon)
+    if trim > 0:
+        per_pixel = error.reshape(error.shape[0] * error.shape[1], -1).mean(axis=1)
+        keep = int(np.ceil(len(per_pixel) * (1.0 - trim)))
+        return float(np.partition(per_pixel, keep - 1)[:keep].mean())
+    return float(error.mean())
+
+
+def psnr(image, reference, peak: float | None = None) -> float:
+    """Peak signal-to-noise ratio in dB; ``peak`` defaults to the
+    reference's maximum."""
+    error = mse(image, reference)
+    peak = float(np.max(reference)) if peak is None else peak
+    return float("inf") if error == 0 else float(10 * np.log10(peak * peak / error))
