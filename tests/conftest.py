@@ -63,11 +63,13 @@ def compare_means(a: np.ndarray, b: np.ndarray, z_max: float = 4.5,
     a dict of the figures for the failure message."""
     na, nb = len(a), len(b)
     mean_a, mean_b = a.mean(0), b.mean(0)
-    se = np.sqrt(a.var(0, ddof=1) / na + b.var(0, ddof=1) / nb)
+    # Float32 accumulation in the film (in whatever order the atomics land)
+    # leaves each estimate uncertain by a few ulps even where the samples do
+    # not vary at all (a constant sky): that floor joins the sampling error.
+    rounding = 1e-5 * np.maximum(np.abs(mean_a), np.abs(mean_b)) + 1e-7
+    se = np.sqrt(a.var(0, ddof=1) / na + b.var(0, ddof=1) / nb + rounding ** 2)
     diff = np.abs(mean_a - mean_b)
-    degenerate = se == 0
-    z = np.where(degenerate, np.where(diff > 1e-6 * (1 + np.abs(mean_b)), np.inf, 0.0),
-                 diff / np.where(degenerate, 1, se))
+    z = diff / se
     outliers = int(np.count_nonzero(z > z_max))
     allowed = max(2, int(outlier_share * z.size))
     rel = abs(mean_a.mean() - mean_b.mean()) / max(mean_b.mean(), 1e-12)

@@ -1,4 +1,4 @@
-"""Command line: ``timebound render`` and ``timebound demo``."""
+"""Command line: ``timebound render``, ``timebound demo``, ``timebound bench``."""
 
 from __future__ import annotations
 
@@ -85,6 +85,12 @@ def main(argv=None) -> int:
     p.add_argument("--budget", type=float, default=0.5)
     p.set_defaults(run=cmd_demo)
 
+    sub.add_parser("bench", help="benchmarks (timebound bench --help)", add_help=False)
+
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["bench"]:
+        from .bench import main as bench_main
+        return bench_main(argv[1:])
     args = parser.parse_args(argv)
     try:
         return args.run(args)
