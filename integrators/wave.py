@@ -2,20 +2,22 @@
 
 This is the whole estimator, one bounce of Mitsuba's ``path`` integrator per
 wave, written so that a wave is a pure function of (scene, records) that
-returns the next records and splats finished paths into an ``ImageBlock``.
-Camera records are born inside the wave (lanes marked ``new``), so camera ray
-generation, intersection, emission, light sampling, the shadow test and BSDF
-sampling of one wave compile into one kernel. The wave knows nothing of time.
+returns the next records. Intersection, emission, light sampling, the shadow
+test and BSDF sampling of one wave compile into one kernel. The wave knows
+nothing of time.
 
-Per lane, in order:
+Three stages, each a kernel over the lanes that need it (as in a wavefront
+path tracer's stage queues): camera records are born over the lanes that
+start a path, the bounce runs over every live lane, and finished paths are
+splatted over the lanes that ended. The bounce, per lane, in order:
   1. a pending shadow ray (deferred mode) is tested; if blocked, the light it
      added is taken back from the path's radiance;
   2. the path's ray is intersected; emitted light is added with Mitsuba's MIS
      weight; an emitter is sampled, its unoccluded contribution ``c`` added
      and a shadow ray queued (deferred) or tested at once (immediate);
   3. the BSDF is sampled and Russian roulette applied as in ``path``;
-  4. a path that ends here tests its last shadow ray now and splats its
-     radiance with sample weight one; its slot becomes free.
+  4. a path that ends here tests its last shadow ray now; its radiance is
+     splatted with sample weight one and its slot becomes free.
 """
 
 from __future__ import annotations
@@ -88,39 +90,50 @@ class CameraSetup:
         if self.shutter_time > 0:
             time += rng.next_float32() * self.shutter_time
         ray, ray_weight = self.sensor.sample_ray(time, 0.0, adjusted, aperture)
-        splat_pos = xy if self.box_filter else sample_pos
+        splat_pos = mi.Point2f(xy if self.box_filter else sample_pos)
         return ray, mi.Color3f(ray_weight), splat_pos, rng
 
 
-def run_wave(scene: mi.Scene, camera: CameraSetup, rec: Records, new: mi.Bool,
-             pixel: mi.UInt32, sample: mi.UInt32, rank: mi.UInt32,
-             block: mi.ImageBlock, settings: WaveSettings):
-    """Advance every lane by one vertex. ``rec`` holds the lanes' records
-    (contents of ``new`` lanes are ignored). Returns the next records and,
-    per lane, the number of shadow rays traced and whether the path ended."""
-    max_depth = max_depth_u32(settings.max_depth)
+def spawn_camera_records(scene: mi.Scene, camera: CameraSetup, pixel: mi.UInt32,
+                         sample: mi.UInt32, rank: mi.UInt32,
+                         settings: WaveSettings) -> Records:
+    """Camera records for these (pixel, sample) pairs: the first stage of a
+    path, run only over the lanes that start one."""
+    ray, ray_weight, pos, rng = camera.spawn(pixel, sample)
+    n = dr.width(rank)
     has_env = scene.environment() is not None
+    return Records(
+        o=ray.o, d=ray.d, beta=ray_weight, L=dr.zeros(mi.Color3f, n),
+        eta=dr.full(mi.Float, 1.0, n), depth=dr.zeros(mi.UInt32, n), pos=pos, rank=rank,
+        prev_p=dr.zeros(mi.Point3f, n), prev_pdf=dr.full(mi.Float, 1.0, n),
+        prev_delta=dr.full(mi.Bool, True, n),
+        valid=dr.full(mi.Bool, (not settings.hide_emitters) and has_env, n),
+        rng_state=rng.state, rng_inc=rng.inc, alive=dr.full(mi.Bool, True, n),
+        s_o=dr.zeros(mi.Point3f, n), s_d=dr.zeros(mi.Vector3f, n),
+        s_tmax=dr.zeros(mi.Float, n), s_c=dr.zeros(mi.Color3f, n),
+        s_pending=dr.zeros(mi.Bool, n))
 
-    # ---- Camera records are born here ------------------------------------
-    c_ray, c_weight, c_pos, c_rng = camera.spawn(pixel, sample)
-    o = dr.select(new, c_ray.o, rec.o)
-    d = dr.select(new, c_ray.d, rec.d)
-    beta = dr.select(new, c_weight, rec.beta)
-    L = dr.select(new, 0.0, rec.L)
-    eta = dr.select(new, 1.0, rec.eta)
-    depth = dr.select(new, 0, rec.depth)
-    pos = dr.select(new, c_pos, rec.pos)
-    rank = dr.select(new, rank, rec.rank)
-    prev_p = dr.select(new, 0.0, rec.prev_p)
-    prev_pdf = dr.select(new, 1.0, rec.prev_pdf)
-    prev_delta = new | rec.prev_delta
-    valid = dr.select(new, (not settings.hide_emitters) and has_env, rec.valid)
-    rng = mi.PCG32(c_rng)
-    rng.state = dr.select(new, c_rng.state, rec.rng_state)
-    rng.inc = dr.select(new, c_rng.inc, rec.rng_inc)
-    alive = new | rec.alive
-    pending = ~new & rec.s_pending
-    s_c = mi.Color3f(rec.s_c)
+
+def splat_paths(block: mi.ImageBlock, rec: Records, active=True) -> None:
+    """Add the radiance of these paths to the film, sample weight one each
+    (alpha from whether the path hit anything, as in Mitsuba's ``path``)."""
+    block.put(rec.pos, mi.Color0f(), dr.select(rec.valid, rec.L, 0.0),
+              dr.select(rec.valid, 1.0, 0.0), 1.0, active)
+
+
+def run_wave(scene: mi.Scene, rec: Records, settings: WaveSettings):
+    """Advance every lane's path by one vertex. Returns the next records and,
+    per lane, the number of shadow rays traced and whether the path ended
+    (its radiance is then final, to be splatted)."""
+    max_depth = max_depth_u32(settings.max_depth)
+    o, d, beta, L, eta, depth = rec.o, rec.d, mi.Color3f(rec.beta), mi.Color3f(rec.L), rec.eta, rec.depth
+    pos, rank, prev_p, prev_pdf, prev_delta = rec.pos, rec.rank, rec.prev_p, rec.prev_pdf, rec.prev_delta
+    valid = mi.Bool(rec.valid)
+    rng = mi.PCG32()
+    rng.state, rng.inc = rec.rng_state, rec.rng_inc
+    alive = rec.alive
+    pending = rec.s_pending
+    s_c = rec.s_c
 
     # ---- 1. Deferred shadow ray of the previous vertex --------------------
     if settings.deferred:
@@ -190,8 +203,6 @@ def run_wave(scene: mi.Scene, camera: CameraSetup, rec: Records, new: mi.Bool,
     new_pending = active_em & ~test_now
 
     finished = alive & ~(continues | skip)
-    block.put(pos, si.wavelengths, dr.select(valid, L, 0.0),
-              dr.select(valid, 1.0, 0.0), 1.0, finished)
 
     # ---- Next records -------------------------------------------------------
     out = Records(
@@ -217,7 +228,7 @@ def run_wave(scene: mi.Scene, camera: CameraSetup, rec: Records, new: mi.Bool,
         s_c=c,
         s_pending=new_pending,
     )
-    return out, (shadows, mi.UInt32(finished))
+    return out, shadows, finished
 
 
 def run_shadow_wave(scene: mi.Scene, rec: Records):

@@ -85,45 +85,51 @@ class Pool:
         dr.eval(self.records.L, self.records.s_pending)
         return len(slots)
 
-    def advance_all(self, wave, n_new: int, next_rank: int, outputs) -> WaveResult:
+    def advance_all(self, stages, n_new: int, next_rank: int) -> WaveResult:
         """Advance every live record and give ``n_new`` free slots a camera
         sample each (ranks ``next_rank`` onward, in slot order)."""
-        rec = self.records
-        free = ~rec.alive
-        before = dr.prefix_sum(mi.UInt32(free))
-        new = free & (before < dr.opaque(mi.UInt32, n_new))
-        rank = before + dr.opaque(mi.UInt32, next_rank)
-        out, counts = wave(rec, new, rank)
+        if n_new:
+            free = dr.compress(~self.records.alive)
+            slots = dr.gather(mi.UInt32, free, dr.arange(mi.UInt32, n_new))
+            del free
+            self._spawn(stages, slots, next_rank, n_new)
+        out, shadows, finished = stages.bounce(self.records)
+        dr.eval(out, shadows, finished)
         self.records = out
-        return self._finish(out, counts, outputs, lanes=self.capacity, n_new=n_new,
-                            n_bounce=self.n_alive)
+        return self._finish(stages, out, shadows, finished, lanes=self.capacity,
+                            n_new=n_new, n_bounce=self.n_alive)
 
-    def advance_slots(self, wave, slots: np.ndarray, n_existing: int, next_rank: int,
-                      outputs) -> WaveResult:
+    def advance_slots(self, stages, slots: np.ndarray, n_existing: int,
+                      next_rank: int) -> WaveResult:
         """Advance the records in ``slots[:n_existing]`` and give the free
         slots ``slots[n_existing:]`` camera samples of ranks ``next_rank``..."""
         lanes = len(slots)
-        index = mi.UInt32(np.ascontiguousarray(slots, np.uint32))
-        lane = dr.arange(mi.UInt32, lanes)
-        first_new = dr.opaque(mi.UInt32, n_existing)
-        new = lane >= first_new
-        rank = lane - first_new + dr.opaque(mi.UInt32, next_rank)
-        out, counts = wave(dr.gather(Records, self.records, index), new, rank)
-        result = self._finish(out, counts, outputs, lanes=lanes, n_new=lanes - n_existing,
-                              n_bounce=n_existing)
+        slots32 = np.ascontiguousarray(slots, np.uint32)
+        index = mi.UInt32(slots32)
+        if lanes > n_existing:
+            self._spawn(stages, mi.UInt32(slots32[n_existing:]), next_rank, lanes - n_existing)
+        out, shadows, finished = stages.bounce(dr.gather(Records, self.records, index))
+        dr.eval(out, shadows, finished)
         # The gathered records are gone by now: nothing else refers to the
         # pool's arrays, so the scatter writes in place instead of copying them.
         dr.scatter(self.records, out, index)
         dr.eval(self.records)
-        return result
+        return self._finish(stages, out, shadows, finished, lanes=lanes,
+                            n_new=lanes - n_existing, n_bounce=n_existing)
 
-    def _finish(self, out, counts, outputs, lanes, n_new, n_bounce) -> WaveResult:
-        shadows, finished = counts
-        # Evaluate the per-lane counts with the wave: reduced later, unevaluated,
-        # they would be recomputed from the wave's inputs in a second kernel.
-        dr.eval(out, outputs, shadows, finished)
+    def _spawn(self, stages, slots: mi.UInt32, next_rank: int, count: int) -> None:
+        """Camera records for ranks next_rank.. into these free slots."""
+        rank = dr.arange(mi.UInt32, count) + dr.opaque(mi.UInt32, next_rank)
+        dr.scatter(self.records, stages.spawn(rank), slots)
+        dr.eval(self.records)
+
+    def _finish(self, stages, out, shadows, finished, lanes, n_new, n_bounce) -> WaveResult:
+        """Splat the paths that ended (a kernel over those lanes only)."""
+        done = dr.compress(finished)
+        n_finished = dr.width(done)
+        if n_finished:
+            stages.splat(dr.gather(Records, out, done))
         n_shadow = int(dr.sum(shadows)[0])
-        n_finished = int(dr.sum(finished)[0])
         self.n_alive = self.n_alive + n_new - n_finished
         return WaveResult(lanes=lanes, camera=n_new, bounce=n_bounce,
                           shadow=n_shadow, finished=n_finished)

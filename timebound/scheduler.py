@@ -21,7 +21,9 @@ import mitsuba as mi
 import numpy as np
 
 from .costmodel import LinearCost, default_develop_cost, default_wave_cost
-from .integrators.wave import CameraSetup, WaveSettings, run_wave
+from .integrators.records import Records
+from .integrators.wave import (CameraSetup, WaveSettings, run_wave, spawn_camera_records,
+                               splat_paths)
 from .options import RenderOptions
 from .policies import resolve_policy
 from .pool import Pool
@@ -41,6 +43,26 @@ _costs: dict[tuple, LinearCost] = {}
 def _cost(scene: mi.Scene, kind: str) -> LinearCost:
     prior = default_develop_cost if kind.startswith("finish") else default_wave_cost
     return _costs.setdefault((id(scene), kind), prior())
+
+
+class WaveStages:
+    """The three stages of a wave for one render: birth of camera records
+    (in the policy's order), the bounce, and the splat of finished paths."""
+
+    def __init__(self, scene, camera, policy, block, settings):
+        self.scene, self.camera, self.policy = scene, camera, policy
+        self.block, self.settings = block, settings
+
+    def spawn(self, rank: mi.UInt32) -> Records:
+        pixel, sample = self.policy.camera_sample(rank)
+        return spawn_camera_records(self.scene, self.camera, pixel, sample, rank,
+                                    self.settings)
+
+    def bounce(self, records: Records):
+        return run_wave(self.scene, records, self.settings)
+
+    def splat(self, records: Records) -> None:
+        splat_paths(self.block, records)
 
 
 @dataclass
@@ -98,9 +120,7 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
                     shadows=options.shadows)
     develop_cost = _cost(scene, "finish-" + options.shadows)
 
-    def wave(rec, new, rank):
-        pixel, sample = policy.camera_sample(dr.select(new, rank, 0))
-        return run_wave(scene, camera, rec, new, pixel, sample, rank, block, settings)
+    stages = WaveStages(scene, camera, policy, block, settings)
 
     kernels = _KernelLog()
     next_rank = 0
@@ -117,10 +137,11 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
                 break
             t0 = time.perf_counter()
             if kind == "in_place":
-                result = pool.advance_all(wave, n_camera, next_rank, block.tensor())
+                result = pool.advance_all(stages, n_camera, next_rank)
             else:
                 slots, n_existing = _select(pool, policy, lanes, n_camera, next_rank)
-                result = pool.advance_slots(wave, slots, n_existing, next_rank, block.tensor())
+                result = pool.advance_slots(stages, slots, n_existing, next_rank)
+            dr.eval(block.tensor())
             dr.sync_thread()
             seconds = time.perf_counter() - t0
             if not kernels.compiled_since_last():
@@ -211,10 +232,8 @@ def develop(film: mi.Film, block: mi.ImageBlock, pool: Pool) -> mi.TensorXf:
     film.prepare([])
     film.put_block(block)
     if pool.n_alive:
-        rec = pool.records
         live = film.create_block()
-        live.put(rec.pos, mi.Color0f(), dr.select(rec.valid, rec.L, 0.0),
-                 dr.select(rec.valid, 1.0, 0.0), 1.0, rec.alive)
+        splat_paths(live, pool.records, pool.records.alive)
         film.put_block(live)
     tensor = film.develop()
     dr.eval(tensor)
