@@ -228,6 +228,11 @@ def run_wave(scene: mi.Scene, rec: Records, settings: WaveSettings):
         s_c=c,
         s_pending=new_pending,
     )
+    if not settings.deferred:
+        # Nothing is ever pending: pass the shadow fields through untouched,
+        # so that a wave in place neither reads nor writes them.
+        out.s_o, out.s_d, out.s_tmax, out.s_c = rec.s_o, rec.s_d, rec.s_tmax, rec.s_c
+        out.s_pending = rec.s_pending
     return out, shadows, finished
 
 
