@@ -12,6 +12,7 @@ import mitsuba as mi
 import numpy as np
 
 from .options import RenderOptions
+from . import planner
 from .report import Report
 from .scheduler import render_scene
 
@@ -136,7 +137,11 @@ def warmup(scene, **options) -> Report:
     pixels = int(film.crop_size()[0]) * int(film.crop_size()[1])
     spp = max(1, -(-capacity // pixels))
     # Full in-place waves and the subset waves of the tail, then waves
-    # chosen by the policy's priority, then a wave stopped by a deadline.
+    # chosen by the policy's priority; these compile and fault in memory, so
+    # the cost model starts afresh for two renders under deadlines, whose
+    # waves (full, shrinking and draining) calibrate it.
     render(scene, spp=spp, **options)
     render(scene, spp=spp, **{**options, "wave_size": max(1, capacity // 8)})
-    return render(scene, spp=spp, budget=0.05, **options).report
+    planner.forget(id(scene))
+    render(scene, spp=spp, budget=0.3, **options)
+    return render(scene, spp=spp, budget=0.1, **options).report

@@ -1,10 +1,12 @@
 """Online model of what a wave costs: ``seconds = fixed + per_lane * lanes``.
 
-Fitted by least squares with exponential forgetting over the waves a
-scheduler has timed, one model per kind of wave (in place or on a subset of
-slots), so that a render predicts the next wave from the ones before it. The
-models live for the process: a second render of the same scene starts from
-what the first one measured.
+Two terms, each learned from the waves that say most about it: a wave whose
+per-lane part is smaller than its fixed part refines the fixed cost, a larger
+one refines the cost per lane; both with exponential forgetting, so the model
+follows the machine as it speeds up or slows down. (A least-squares fit of
+both at once swings wildly when the sizes seen are few and alike.) One model
+per kind of wave; the models live for the process, so a second render of a
+scene starts from what the first one measured.
 """
 
 from __future__ import annotations
@@ -17,10 +19,9 @@ from dataclasses import dataclass
 class LinearCost:
     fixed: float
     per_lane: float
-    forget: float = 0.7
+    forget: float = 0.6
     samples: int = 0
-    # Weighted sums of 1, n, n^2, t, n*t and the spread of residuals.
-    _s: tuple = (0.0, 0.0, 0.0, 0.0, 0.0)
+    #: Recent misfit (seconds), for cautious predictions.
     spread: float = 0.0
 
     def predict(self, lanes: int) -> float:
@@ -38,23 +39,14 @@ class LinearCost:
 
     def update(self, lanes: int, seconds: float) -> None:
         residual = seconds - self.predict(lanes)
-        self.spread = abs(residual) if self.samples == 0 else \
-            self.forget * self.spread + (1 - self.forget) * abs(residual)
-        f = self.forget
-        s0, s1, s2, st, snt = (f * v for v in self._s)
-        s0, s1, s2, st, snt = s0 + 1, s1 + lanes, s2 + lanes * lanes, st + seconds, snt + lanes * seconds
-        self._s = (s0, s1, s2, st, snt)
+        f = self.forget if self.samples else 0.0
+        self.spread = f * self.spread + (1 - f) * abs(residual)
+        if self.per_lane * lanes < self.fixed:
+            self.fixed = max(0.0, f * self.fixed + (1 - f) * (seconds - self.per_lane * lanes))
+        else:
+            measured = max(1e-10, (seconds - self.fixed) / lanes)
+            self.per_lane = f * self.per_lane + (1 - f) * measured
         self.samples += 1
-        det = s0 * s2 - s1 * s1
-        if self.samples >= 3 and det > 1e-9 * s2 * s0:
-            per_lane = (s0 * snt - s1 * st) / det
-            fixed = (st - per_lane * s1) / s0
-            if per_lane > 0 and fixed >= 0:
-                self.per_lane, self.fixed = per_lane, fixed
-                return
-        # Not enough spread in wave sizes to fit both: keep the fixed cost.
-        if lanes > 0:
-            self.per_lane = max(1e-10, (seconds - self.fixed) / lanes)
 
     def as_dict(self) -> dict:
         return {"fixed_s": self.fixed, "per_lane_s": self.per_lane,
@@ -62,8 +54,8 @@ class LinearCost:
 
 
 def default_wave_cost() -> LinearCost:
-    # Priors for a 2-core machine; replaced by measurements from the first wave.
-    return LinearCost(fixed=3e-3, per_lane=2e-7)
+    # Priors for a 2-core machine; replaced by measurements from the first waves.
+    return LinearCost(fixed=3e-3, per_lane=1.5e-7)
 
 
 def default_develop_cost() -> LinearCost:

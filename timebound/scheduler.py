@@ -20,7 +20,7 @@ import drjit as dr
 import mitsuba as mi
 import numpy as np
 
-from .costmodel import LinearCost, default_develop_cost, default_wave_cost
+from .planner import Planner, costs_of
 from .integrators.records import Records
 from .integrators.wave import (CameraSetup, WaveSettings, run_wave, spawn_camera_records,
                                splat_paths)
@@ -28,22 +28,6 @@ from .options import RenderOptions
 from .policies import resolve_policy
 from .pool import Pool
 from .report import Report
-
-#: Smallest wave worth launching under a deadline.
-MIN_WAVE = 256
-#: First waves under a deadline, before the cost model has data.
-PROBE_WAVE = 4096
-#: Below this share of live slots, a wave runs on the live slots only.
-IN_PLACE_MIN_USE = 0.6
-
-#: Cost models live for the process, one per (scene, kind of wave).
-_costs: dict[tuple, LinearCost] = {}
-
-
-def _cost(scene: mi.Scene, kind: str) -> LinearCost:
-    prior = default_develop_cost if kind.startswith("finish") else default_wave_cost
-    return _costs.setdefault((id(scene), kind), prior())
-
 
 class WaveStages:
     """The three stages of a wave for one render: birth of camera records
@@ -118,7 +102,7 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
     report = Report(budget=budget, width=width, height=height, spp=spp,
                     samples_planned=total, policy=getattr(policy, "name", type(policy).__name__),
                     shadows=options.shadows)
-    develop_cost = _cost(scene, "finish-" + options.shadows)
+    planner = Planner(id(scene), options.shadows, capacity, largest_wave, deadline)
 
     stages = WaveStages(scene, camera, policy, block, settings)
 
@@ -127,25 +111,25 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
     with _Interrupt() as interrupt, kernels:
         while not interrupt.requested:
             n_camera = min(capacity - pool.n_alive, total - next_rank)
-            candidates = pool.n_alive + n_camera
-            if candidates == 0:
+            if pool.n_alive + n_camera == 0:
                 break
-            time_left = deadline - time.perf_counter()
-            kind, lanes = _plan_wave(scene, capacity, largest_wave, candidates, pool.n_alive,
-                                     time_left, develop_cost, deadline != math.inf)
-            if lanes == 0:
+            plan = planner.plan(pool.n_alive, n_camera, deadline - time.perf_counter(),
+                                remaining=total - next_rank)
+            if plan.lanes == 0:
                 break
+            kind = plan.kind
             t0 = time.perf_counter()
             if kind == "in_place":
-                result = pool.advance_all(stages, n_camera, next_rank)
+                result = pool.advance_all(stages, plan.births, next_rank)
             else:
-                slots, n_existing = _select(pool, policy, lanes, n_camera, next_rank)
+                slots, n_existing = _select(pool, policy, plan.lanes, plan.births, next_rank)
                 result = pool.advance_slots(stages, slots, n_existing, next_rank)
             dr.eval(block.tensor())
             dr.sync_thread()
             seconds = time.perf_counter() - t0
             if not kernels.compiled_since_last():
-                _cost(scene, kind).update(result.lanes, seconds)
+                planner.cost(kind).update(result.lanes, seconds)
+            planner.observe(result.camera + result.bounce, result.finished)
             next_rank += result.camera
             report.waves += 1
             report.wave_sizes.append(result.lanes)
@@ -167,46 +151,17 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
         report.shadows_pending = pool.pending_shadows()
         tensor = develop(film, block, pool)
         report.develop_time = time.perf_counter() - t_finish
-        if not kernels.compiled_since_last():
-            develop_cost.update(report.paths_in_flight, report.develop_time)
+        # Only a finish with paths in flight says what they cost; without,
+        # develop is a small fixed cost that the model's fixed term covers.
+        if not kernels.compiled_since_last() and report.paths_in_flight:
+            planner.finish.update(report.paths_in_flight, report.develop_time)
     pool.release()
     report.samples_traced = next_rank
     report.completed = next_rank == total and pool.n_alive == 0
     report.cold = kernels.compiled
-    report.cost_model = {kind: model.as_dict() for (key, kind), model in _costs.items()
-                         if key == id(scene)}
+    report.cost_model = costs_of(id(scene))
     report.elapsed = time.perf_counter() - start
     return RenderOutput(tensor=tensor, report=report)
-
-
-def _plan_wave(scene, capacity, largest_wave, candidates, n_alive, time_left,
-               develop_cost, has_deadline):
-    """(kind, lanes) of the next wave; lanes 0 when none fits the deadline.
-
-    A wave of ``l`` lanes must leave time to finish (settle the deferred
-    shadows and develop, splatting every path still in flight), which grows
-    with the paths in flight: ``wave(l) + finish(n_alive + l) <= time_left``.
-    """
-    if not has_deadline:
-        if largest_wave >= capacity and candidates >= IN_PLACE_MIN_USE * capacity:
-            return "in_place", capacity
-        return "subset", min(candidates, largest_wave)
-    in_place = _cost(scene, "in_place")
-    if (largest_wave >= capacity and candidates >= IN_PLACE_MIN_USE * capacity
-            and in_place.samples >= 1
-            and in_place.upper(capacity) + develop_cost.upper(capacity) <= time_left):
-        return "in_place", capacity
-    subset = _cost(scene, "subset")
-    room = time_left - develop_cost.upper(n_alive) - 2.0 * subset.spread
-    per_lane = subset.per_lane * 1.05 + develop_cost.per_lane * 1.05
-    lanes = int(max(0.0, room / 1.05 - subset.fixed) / per_lane) if per_lane > 0 else 0
-    lanes = min(lanes, candidates, largest_wave)
-    if subset.samples < 3:
-        # Until the model has seen a few waves, probe with small ones.
-        lanes = min(lanes, PROBE_WAVE << (2 * subset.samples))
-    if lanes < min(MIN_WAVE, candidates):
-        return "subset", 0
-    return "subset", lanes
 
 
 def _select(pool: Pool, policy, lanes: int, n_camera: int, next_rank: int):

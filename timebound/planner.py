@@ -1,0 +1,153 @@
+"""Sizing waves against the deadline.
+
+The planner turns the time left into the next wave: how many lanes, in
+place or on a subset of slots, and whether it may start new camera samples.
+Its inputs are counts and times only (the cost models, the share of lanes
+whose path goes on after a wave), so it knows nothing of shading or order.
+
+Near the deadline it stops starting camera samples and lets the paths in
+flight drain: a path cut by the deadline is biased (it misses the light of
+its later bounces), so the last waves are better spent finishing paths than
+starting ones that cannot finish. Births stop when the time left no longer
+covers a wave, the drain of what that wave leaves in flight, and the finish.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from .costmodel import LinearCost, default_develop_cost, default_wave_cost
+
+#: Smallest wave worth launching under a deadline.
+MIN_WAVE = 256
+#: Paths in flight below which a drain is not worth planning for: cut by the
+#: deadline, so few paths bias the image by a negligible share of its samples.
+DRAIN_END = 2048
+#: First waves under a deadline, before the cost model has data.
+PROBE_WAVE = 4096
+#: Below this share of live slots, a wave runs on the live slots only.
+IN_PLACE_MIN_USE = 0.6
+
+#: Cost models live for the process, one per (scene, kind of wave).
+_costs: dict[tuple, LinearCost] = {}
+
+
+def cost(scene_key, kind: str) -> LinearCost:
+    prior = default_develop_cost if kind.startswith("finish") else default_wave_cost
+    return _costs.setdefault((scene_key, kind), prior())
+
+
+def forget(scene_key) -> None:
+    """Drop what was measured for this scene (after a warm-up's first,
+    compiling and page-faulting waves, which say nothing of later ones)."""
+    for key in [k for k in _costs if k[0] == scene_key]:
+        del _costs[key]
+    _survival.pop(scene_key, None)
+
+
+def costs_of(scene_key) -> dict:
+    return {kind: model.as_dict() for (key, kind), model in _costs.items() if key == scene_key}
+
+
+@dataclass
+class WavePlan:
+    kind: str           # "in_place" or "subset"
+    lanes: int          # 0: nothing fits, stop
+    births: int         # camera samples this wave may start
+
+
+class Planner:
+    def __init__(self, scene_key, shadows: str, capacity: int, largest_wave: int,
+                 deadline: float):
+        self.key, self.capacity, self.largest_wave = scene_key, capacity, largest_wave
+        self.has_deadline = deadline != math.inf
+        self.in_place = cost(scene_key, "in_place")
+        self.subset = cost(scene_key, "subset")
+        self.finish = cost(scene_key, "finish-" + shadows)
+        self.survival = _survival.get(scene_key, 0.7)
+
+    def cost(self, kind: str) -> LinearCost:
+        return cost(self.key, kind)
+
+    def observe(self, lanes: int, finished: int) -> None:
+        """Learn the share of lanes whose path goes on after a wave."""
+        if lanes:
+            self.survival = 0.7 * self.survival + 0.3 * (1.0 - finished / lanes)
+            _survival[self.key] = self.survival
+
+    def drain_time(self, in_flight: float) -> float:
+        """Time for waves on the paths in flight until fewer than DRAIN_END
+        are left: a geometric series of shrinking waves. (The misfit of
+        independent waves adds up as the square root of their number.)"""
+        if in_flight < DRAIN_END:
+            return 0.0
+        s = min(self.survival, 0.95)
+        waves = math.ceil(math.log(DRAIN_END / in_flight) / math.log(s)) if s > 0 else 1
+        lanes = in_flight * (1 - s ** waves) / (1 - s)
+        return 1.05 * (waves * self.subset.fixed + self.subset.per_lane * lanes) \
+            + 2.0 * math.sqrt(waves) * self.subset.spread
+
+    def plan(self, n_alive: int, n_camera: int, time_left: float,
+             remaining: int | None = None) -> WavePlan:
+        """The next wave, for ``n_alive`` paths in flight, ``n_camera`` camera
+        samples that could start now (of ``remaining`` not yet started)."""
+        if not self.has_deadline:
+            if self._in_place_possible(n_alive + n_camera):
+                return WavePlan("in_place", self.capacity, n_camera)
+            return WavePlan("subset", min(n_alive + n_camera, self.largest_wave), n_camera)
+        reserve = self.finish.upper(MIN_WAVE)
+        if self.subset.samples >= 3:
+            n_camera = self._births_that_fit(n_alive, n_camera, time_left - reserve)
+        candidates = n_alive + n_camera
+        if candidates == 0:
+            return WavePlan("subset", 0, 0)
+        if (n_camera and self._in_place_possible(candidates)
+                and self._in_place_cost() + self.drain_time(self.capacity * self.survival)
+                + reserve <= time_left):
+            return WavePlan("in_place", self.capacity, n_camera)
+        # A subset wave of l lanes leaves at most n_alive + l paths to finish:
+        # subset(l) + finish(n_alive + l) <= time_left.
+        sub, fin = self.subset, self.finish
+        room = time_left - fin.upper(n_alive) - 2.0 * sub.spread
+        per_lane = 1.05 * (sub.per_lane + fin.per_lane)
+        lanes = int(max(0.0, room / 1.05 - sub.fixed) / per_lane) if per_lane > 0 else 0
+        lanes = min(lanes, candidates, self.largest_wave)
+        if sub.samples < 3:
+            # Until the model has seen a few waves, probe with small ones.
+            lanes = min(lanes, PROBE_WAVE << (2 * sub.samples))
+        # Below MIN_WAVE a wave is not worth its fixed cost, unless it ends
+        # the render's work (a wave of one lane would compile a kernel of its own).
+        ends_the_work = lanes == candidates and n_camera == (remaining or 0)
+        if lanes < MIN_WAVE and not (ends_the_work and lanes >= 2):
+            return WavePlan("subset", 0, 0)
+        return WavePlan("subset", lanes, n_camera)
+
+    def _in_place_cost(self) -> float:
+        """Until measured, an in-place wave is taken to cost what a subset
+        wave of as many lanes costs (which also gathers and scatters)."""
+        if self.in_place.samples:
+            return self.in_place.upper(self.capacity)
+        return self.subset.upper(self.capacity)
+
+    def _in_place_possible(self, candidates: int) -> bool:
+        return (self.largest_wave >= self.capacity
+                and candidates >= IN_PLACE_MIN_USE * self.capacity)
+
+    def _births_that_fit(self, n_alive: int, n_camera: int, time_left: float) -> int:
+        """The most camera samples to start now such that this wave and the
+        drain of what it leaves in flight still end before the deadline."""
+        def fits(births: int) -> bool:
+            lanes = min(n_alive + births, self.largest_wave)
+            return (self.subset.upper(lanes) + self.drain_time(lanes * self.survival)
+                    <= time_left)
+        if fits(n_camera):
+            return n_camera
+        lo, hi = 0, n_camera
+        while lo < hi:
+            mid = (lo + hi + 1) // 2
+            lo, hi = (mid, hi) if fits(mid) else (lo, mid - 1)
+        return lo
+
+
+_survival: dict = {}
