@@ -8,6 +8,9 @@ hits them alike), and the tables give medians over all timed runs.
 Studies:
 * ``equal-spp``: a complete render at equal spp, timebound against Mitsuba's
   ``path``: time and peak memory.
+* ``deadline``: renders under budgets from 20 ms to 2 s with warm kernels, on
+  an idle machine and with a second process busy on one core: overshoot and
+  the share of the budget used.
 """
 
 from __future__ import annotations
@@ -41,6 +44,66 @@ def _rss_mib() -> float:
             if line.startswith("VmRSS:"):
                 return int(line.split()[1]) / 1024
     return float("nan")
+
+
+DEADLINE_SCENES = ("cornell-box.xml", "two-spheres.xml", "env-lit.xml")
+DEADLINE_BUDGETS = (0.02, 0.05, 0.1, 0.25, 0.5, 1.0, 2.0)
+
+
+def deadline_worker(args) -> None:
+    """One scene in its own process: warm up, then renders under each budget."""
+    import timebound
+
+    scene = timebound.load(ROOT / "scenes" / args.scene)
+    timebound.warmup(scene)
+    rows = []
+    for budget in DEADLINE_BUDGETS:
+        reps = args.reps * (3 if budget <= 0.25 else 1)
+        for rep in range(reps):
+            r = timebound.render(scene, budget=budget, spp=4096, seed=rep).report
+            rows.append({"budget": budget, "elapsed": r.elapsed, "overshoot": r.overshoot,
+                         "cold": r.cold, "waves": r.waves, "completed": r.completed})
+    print(json.dumps(rows))
+
+
+def deadline(rounds: int, reps: int, progress=print) -> str:
+    rows = {"idle": [], "one core busy": []}
+    for r in range(rounds):
+        for load in rows:
+            for scene in DEADLINE_SCENES:
+                progress(f"deadline: round {r + 1}/{rounds}, {scene}, {load}")
+                busy = None
+                if load != "idle":
+                    busy = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+                try:
+                    cmd = [sys.executable, "-m", "timebound.bench", "_deadline", "--scene",
+                           scene, "--reps", str(reps)]
+                    out = subprocess.run(cmd, check=True, capture_output=True, text=True,
+                                         cwd=ROOT)
+                finally:
+                    if busy is not None:
+                        busy.kill()
+                        busy.wait()
+                rows[load] += [dict(row, scene=scene)
+                               for row in json.loads(out.stdout.strip().splitlines()[-1])]
+    lines = [f"Scenes {', '.join(f'`{s}`' for s in DEADLINE_SCENES)}; 4096 spp planned "
+             f"(the budget always binds); after `timebound.warmup`; {rounds} rounds, "
+             f"{3 * reps} renders per scene and budget up to 0.25 s, {reps} above. "
+             f"Target: p99 overshoot <= max(5 ms, 3% of the budget), median use >= 90%.",
+             "",
+             "| machine load | budget (s) | renders | median elapsed / budget | "
+             "p99 overshoot (ms) | max overshoot (ms) | bound (ms) | cold renders |",
+             "|---|---|---|---|---|---|---|---|"]
+    for load, data in rows.items():
+        for budget in DEADLINE_BUDGETS:
+            sel = [row for row in data if row["budget"] == budget]
+            over = np.array([row["overshoot"] for row in sel]) * 1e3
+            use = np.median([row["elapsed"] / budget for row in sel])
+            bound = max(5.0, 30.0 * budget)
+            lines.append(f"| {load} | {budget:g} | {len(sel)} | {use:.3f} | "
+                         f"{np.percentile(over, 99):.1f} | {over.max():.1f} | {bound:.1f} | "
+                         f"{sum(row['cold'] for row in sel)} |")
+    return "\n".join(lines)
 
 
 def worker(args) -> None:
@@ -139,7 +202,7 @@ def write_section(name: str, body: str, command: str) -> None:
     BENCHMARKS_MD.write_text(text)
 
 
-STUDIES = {"equal-spp": equal_spp}
+STUDIES = {"equal-spp": equal_spp, "deadline": deadline}
 
 
 def main(argv=None) -> int:
@@ -154,9 +217,15 @@ def main(argv=None) -> int:
         p.add_argument("--rounds", type=int, default=3)
         p.add_argument("--reps", type=int, default=2)
         p.add_argument("--no-write", action="store_true", help="print, do not update BENCHMARKS.md")
+    d = sub.add_parser("_deadline")
+    d.add_argument("--scene", required=True)
+    d.add_argument("--reps", type=int, required=True)
     args = parser.parse_args(argv)
     if args.study == "_worker":
         worker(args)
+        return 0
+    if args.study == "_deadline":
+        deadline_worker(args)
         return 0
     studies = [args.study] if args.study else list(STUDIES)
     for study in studies:

@@ -21,14 +21,15 @@ class LinearCost:
     per_lane: float
     forget: float = 0.6
     samples: int = 0
-    #: Recent misfit (seconds), for cautious predictions.
+    #: Recent overrun of the model (seconds), for cautious predictions: only
+    #: waves slower than predicted threaten the deadline.
     spread: float = 0.0
 
     def predict(self, lanes: int) -> float:
         return self.fixed + self.per_lane * lanes
 
     def upper(self, lanes: int) -> float:
-        """A cautious prediction: the model plus its recent misfit."""
+        """A cautious prediction: the model plus twice its recent overrun."""
         return self.predict(lanes) * 1.05 + 2.0 * self.spread
 
     def lanes_within(self, seconds: float) -> int:
@@ -40,7 +41,7 @@ class LinearCost:
     def update(self, lanes: int, seconds: float) -> None:
         residual = seconds - self.predict(lanes)
         f = self.forget if self.samples else 0.0
-        self.spread = f * self.spread + (1 - f) * abs(residual)
+        self.spread = f * self.spread + (1 - f) * max(0.0, residual)
         if self.per_lane * lanes < self.fixed:
             self.fixed = max(0.0, f * self.fixed + (1 - f) * (seconds - self.per_lane * lanes))
         else:

@@ -18,6 +18,8 @@ nothing of kernels, time or the film. Write a new one by subclassing
 
 from __future__ import annotations
 
+import functools
+
 import drjit as dr
 import mitsuba as mi
 import numpy as np
@@ -36,7 +38,9 @@ class Policy:
         self._spp = dr.opaque(mi.UInt32, spp)
         self._pixels = dr.opaque(mi.UInt32, self.pixel_count)
         order = self.pixel_order()
-        self._order = None if order is None else mi.UInt32(np.ascontiguousarray(order, np.uint32))
+        # A copy in Dr.Jit's memory: converting a numpy array maps its memory.
+        self._order = None if order is None else \
+            dr.copy(mi.UInt32(np.ascontiguousarray(order, np.uint32)))
 
     def pixel_order(self) -> np.ndarray | None:
         """Pixel indices in the order they are visited (``None``: raster)."""
@@ -87,9 +91,19 @@ class RandomPolicy(PixelMajor):
     name = "random"
 
     def pixel_order(self):
-        return np.random.default_rng(self.seed).permutation(self.pixel_count)
+        return random_permutation(self.pixel_count, self.seed)
 
 
+@functools.lru_cache(maxsize=8)
+def random_permutation(count: int, seed: int) -> np.ndarray:
+    """A seeded random order of ``count`` pixels (cached: computing one for a
+    large image takes longer than a short budget can spare)."""
+    order = np.random.default_rng(seed).permutation(count).astype(np.uint32)
+    order.flags.writeable = False
+    return order
+
+
+@functools.lru_cache(maxsize=8)
 def scrambled_zorder(width: int, height: int, seed: int) -> np.ndarray:
     """A low-discrepancy pixel order: the Morton (Z-order) index read from its
     coarsest digit up, each digit scrambled by a hash of the digits above it
@@ -110,7 +124,9 @@ def scrambled_zorder(width: int, height: int, seed: int) -> np.ndarray:
         h ^= h >> np.uint64(29)
         key |= (digit ^ (h & np.uint64(3))) << np.uint64(2 * level)
         prefix = (prefix << np.uint64(2)) | digit
-    return np.argsort(key, kind="stable")
+    order = np.argsort(key, kind="stable").astype(np.uint32)
+    order.flags.writeable = False  # cached: shared by every render of this size
+    return order
 
 
 class ZOrderPolicy(Policy):

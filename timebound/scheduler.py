@@ -186,9 +186,10 @@ def develop(film: mi.Film, block: mi.ImageBlock, pool: Pool) -> mi.TensorXf:
     gathered so far (their camera sample was traced)."""
     film.prepare([])
     film.put_block(block)
-    if pool.n_alive:
+    live_slots = dr.compress(pool.records.alive) if pool.n_alive else None
+    if live_slots is not None and dr.width(live_slots):
         live = film.create_block()
-        splat_paths(live, pool.records, pool.records.alive)
+        splat_paths(live, dr.gather(Records, pool.records, live_slots))
         film.put_block(live)
     tensor = film.develop()
     dr.eval(tensor)
