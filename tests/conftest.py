@@ -46,6 +46,33 @@ def mirror_glass_scene(res: int = 24) -> dict:
     }
 
 
+def envmap_scene(res: int = 20) -> dict:
+    """A diffuse floor and a rough plastic sphere under an environment map
+    (a bright patch of sky over a dim gradient, made in code)."""
+    h, w = 16, 32
+    theta = np.linspace(0, 1, h)[:, None, None]
+    sky = np.broadcast_to(np.concatenate([0.3 + 0.5 * theta, 0.4 + 0.3 * theta,
+                                          0.6 - 0.2 * theta], axis=2), (h, w, 3)).copy()
+    sky[3:6, 5:9] = [8.0, 7.0, 5.0]
+    return {
+        "type": "scene",
+        "sensor": {
+            "type": "perspective", "fov": 50,
+            "to_world": mi.ScalarTransform4f().look_at(origin=[0, 1, 4], target=[0, 0.5, 0],
+                                                         up=[0, 1, 0]),
+            "film": {"type": "hdrfilm", "width": res, "height": res, "pixel_format": "rgb"},
+            "sampler": {"type": "independent", "sample_count": 16},
+        },
+        "sky": {"type": "envmap", "bitmap": mi.Bitmap(sky.astype(np.float32))},
+        "ball": {"type": "sphere", "center": [0, 0.6, 0], "radius": 0.6,
+                 "bsdf": {"type": "roughplastic", "alpha": 0.3,
+                          "diffuse_reflectance": {"type": "rgb", "value": [0.6, 0.2, 0.1]}}},
+        "floor": {"type": "rectangle",
+                  "to_world": mi.ScalarTransform4f().rotate([1, 0, 0], -90).scale(5),
+                  "bsdf": {"type": "diffuse"}},
+    }
+
+
 def per_seed_means(render_one, seeds) -> np.ndarray:
     """Stack of images, one per seed: shape (seeds, H, W, 3)."""
     return np.stack([np.asarray(render_one(seed), dtype=np.float64)[..., :3] for seed in seeds])

@@ -44,3 +44,46 @@ def test_longer_budget_traces_more(scene):
     long = timebound.render(scene, budget=0.4, spp=512, pool_capacity=1 << 16).report
     assert long.samples_traced > short.samples_traced
     assert long.rays_total > short.rays_total
+
+
+def _interrupt_after_first_wave():
+    import os
+    import signal
+    sent = []
+
+    def progress(_fraction):
+        if not sent:
+            sent.append(True)
+            os.kill(os.getpid(), signal.SIGINT)
+    return progress
+
+
+def test_ctrl_c_returns_the_partial_image_with_holes_filled(scene):
+    """Ctrl-C after the first wave of 256 camera samples (a twelfth of one
+    pass): the render stops after that wave and returns what it has; the
+    coverage map says which pixels were traced, the others are filled from
+    them, not left black."""
+    result = timebound.render(scene, spp=64, pool_capacity=1 << 16, wave_size=256,
+                              progress=_interrupt_after_first_wave())
+    r = result.report
+    assert r.interrupted and not r.completed and r.waves == 1 and r.samples_traced == 256
+    covered = result.coverage
+    assert covered.shape == (48, 64) and covered.dtype == bool
+    assert 0 < covered.mean() < 1
+    assert r.pixel_coverage == pytest.approx(covered.mean())
+    floor = result.image[42:, :].mean(axis=2)  # the lit floor, in front of the spheres
+    holes = ~covered[42:, :]
+    assert holes.any() and (floor[holes] > 0).all()
+
+
+def test_fill_keeps_traced_pixels_and_fills_holes():
+    from timebound.film import pull_push
+    rng = np.random.default_rng(0)
+    image = rng.random((9, 13, 3)).astype(np.float32)
+    weights = (rng.random((9, 13)) < 0.2).astype(np.float32)
+    weights[0, 0] = 1
+    filled = pull_push(image * (weights > 0)[..., None], weights)
+    assert np.array_equal(filled[weights > 0], (image * (weights > 0)[..., None])[weights > 0])
+    assert np.all(filled[weights == 0] > 0)
+    flat = pull_push(np.where(weights[..., None] > 0, 0.25, 0).astype(np.float32), weights)
+    assert np.allclose(flat, 0.25)

@@ -6,7 +6,7 @@ import pytest
 import mitsuba as mi
 import timebound
 
-from conftest import compare_means, mirror_glass_scene, per_seed_means, shipped
+from conftest import compare_means, envmap_scene, mirror_glass_scene, per_seed_means, shipped
 
 SEEDS = range(8)
 SPP = 32
@@ -27,6 +27,7 @@ CASES = {
     "mirror, glass, point and spot lights": (lambda: mi.load_dict(mirror_glass_scene()), 8),
     "environment and sun, rgba film, box filter": (lambda: shipped("env-lit.xml", res_x=24,
                                                                     res_y=18), 6),
+    "environment map, rough plastic": (lambda: mi.load_dict(envmap_scene()), 6),
 }
 
 

@@ -108,3 +108,19 @@ def test_a_custom_policy_in_a_few_lines_renders():
 
     result = timebound.render(shipped("cornell-box.xml", res=8), spp=2, policy=BottomUp())
     assert result.report.completed and result.report.policy == "policy"
+
+
+def test_every_policy_converges_to_the_same_image():
+    """Each record's random numbers depend only on its pixel, sample index
+    and the seed, so with unlimited time the order of work changes nothing
+    but the order in which float sums are taken."""
+    import timebound
+    from conftest import shipped
+
+    scene = shipped("two-spheres.xml", res_x=24, res_y=18)
+    images = {name: timebound.render(scene, spp=4, seed=9, policy=name).image
+              for name in BUILTIN_POLICIES}
+    reference = images["weight"]
+    assert reference.max() > 0
+    for name, image in images.items():
+        assert np.abs(image - reference).max() <= 1e-5 * reference.max(), name

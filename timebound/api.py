@@ -23,6 +23,8 @@ class Result:
 
     tensor: mi.TensorXf
     report: Report
+    #: H x W bool: the pixels that got sample weight (the others were filled).
+    coverage: np.ndarray | None = None
 
     @property
     def image(self) -> np.ndarray:
@@ -123,7 +125,7 @@ def render(scene, budget: float | None = None, spp: int | None = None, seed: int
     if not sensors:
         raise ValueError("render(): the scene has no sensor")
     output = render_scene(scene, sensors[sensor], opts, start=start, progress=progress)
-    return Result(tensor=output.tensor, report=output.report)
+    return Result(tensor=output.tensor, report=output.report, coverage=output.coverage)
 
 
 def warmup(scene, **options) -> Report:

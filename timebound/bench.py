@@ -8,6 +8,9 @@ hits them alike), and the tables give medians over all timed runs.
 Studies:
 * ``equal-spp``: a complete render at equal spp, timebound against Mitsuba's
   ``path``: time and peak memory.
+* ``profile``: where the time of a complete render goes, per stage of a wave
+  (Dr.Jit's kernel history), next to Mitsuba's ``path`` as a megakernel and
+  as Mitsuba's own wavefront (loop recording off).
 * ``deadline``: renders under budgets from 20 ms to 2 s with warm kernels, on
   an idle machine and with a second process busy on one core: overshoot and
   the share of the budget used.
@@ -103,6 +106,89 @@ def deadline(rounds: int, reps: int, progress=print) -> str:
             lines.append(f"| {load} | {budget:g} | {len(sel)} | {use:.3f} | "
                          f"{np.percentile(over, 99):.1f} | {over.max():.1f} | {bound:.1f} | "
                          f"{sum(row['cold'] for row in sel)} |")
+    return "\n".join(lines)
+
+
+def profile_worker(args) -> None:
+    """Kernel time per stage of a complete render, and Mitsuba's path both
+    ways, in this process (run with the machine otherwise idle)."""
+    import drjit as dr
+    import mitsuba as mi
+    import timebound
+    from timebound import pool as pool_module, scheduler
+
+    scene = timebound.load(ROOT / "scenes" / args.scene)
+    stage_ms = {}
+
+    def timed(name, fn):
+        def wrapper(*a, **k):
+            dr.sync_thread()
+            dr.kernel_history()
+            out = fn(*a, **k)
+            dr.eval(out)
+            dr.sync_thread()
+            ms = sum(e.get("execution_time", 0.0) for e in dr.kernel_history())
+            stage_ms[name] = stage_ms.get(name, 0.0) + ms
+            return out
+        return wrapper
+
+    class Profiled(scheduler.WaveStages):
+        pass
+    for name in ("spawn", "bounce", "splat"):
+        setattr(Profiled, name, timed(name, getattr(scheduler.WaveStages, name)))
+    for name in ("_spawn", "advance_all", "advance_slots", "_finish"):
+        setattr(pool_module.Pool, name, timed("pool." + name, getattr(pool_module.Pool, name)))
+    scheduler.WaveStages = Profiled
+    dr.set_flag(dr.JitFlag.KernelHistory, True)
+    timebound.render(scene, spp=args.spp, max_depth=args.max_depth)
+    stage_ms.clear()
+    t0 = time.perf_counter()
+    timebound.render(scene, spp=args.spp, max_depth=args.max_depth)
+    wall = time.perf_counter() - t0
+    dr.set_flag(dr.JitFlag.KernelHistory, False)
+    result = {"timebound_wall_s": wall, "stages_ms": stage_ms}
+    integrator = mi.load_dict({"type": "path", "max_depth": args.max_depth})
+    for mode, record in (("path megakernel", True), ("path wavefront", False)):
+        dr.set_flag(dr.JitFlag.LoopRecord, record)
+        mi.render(scene, integrator=integrator, spp=4)
+        times = []
+        for _ in range(3):
+            t0 = time.perf_counter()
+            dr.eval(mi.render(scene, integrator=integrator, spp=args.spp))
+            dr.sync_thread()
+            times.append(time.perf_counter() - t0)
+        result[mode + "_s"] = float(np.median(times))
+    dr.set_flag(dr.JitFlag.LoopRecord, True)
+    print(json.dumps(result))
+
+
+def profile(rounds: int, reps: int, scene: str = "cornell-box.xml", spp: int = 64,
+            max_depth: int = 8, progress=print) -> str:
+    progress("profile: one complete render per stage, and Mitsuba's path both ways")
+    cmd = [sys.executable, "-m", "timebound.bench", "_profile", "--scene", scene, "--spp",
+           str(spp), "--max-depth", str(max_depth)]
+    out = json.loads(subprocess.run(cmd, check=True, capture_output=True, text=True,
+                                    cwd=ROOT).stdout.strip().splitlines()[-1])
+    stages = out["stages_ms"]
+    spawn = stages.get("spawn", 0.0) + stages.get("pool._spawn", 0.0)
+    rows = [("camera records born (spawn, scatter into the pool)", spawn),
+            ("bounce (intersect, emission, light sampling, shadow tests, BSDF, RR)",
+             stages.get("bounce", 0.0)),
+            ("splat of finished paths (compress, gather, ImageBlock.put)",
+             stages.get("pool._finish", 0.0)),
+            ("gather/scatter of subset waves, evaluation of the records",
+             stages.get("pool.advance_all", 0.0) + stages.get("pool.advance_slots", 0.0))]
+    lines = [f"Scene `{scene}`, {spp} spp, `max_depth` {max_depth}, default options. Kernel "
+             "execution time per stage of one complete render (each stage evaluated and "
+             "synchronised on its own, so the sum exceeds a normal render's kernel time "
+             "slightly); Mitsuba's `path` in the same process, median of 3.", "",
+             "| stage | kernel time (ms) |", "|---|---|"]
+    lines += [f"| {name} | {ms:.0f} |" for name, ms in rows]
+    lines += ["", "| render | wall time (s) |", "|---|---|",
+              f"| timebound, stages synchronised one by one | {out['timebound_wall_s']:.3f} |",
+              f"| Mitsuba `path`, megakernel | {out['path megakernel_s']:.3f} |",
+              f"| Mitsuba `path`, wavefront (loop recording off) | "
+              f"{out['path wavefront_s']:.3f} |"]
     return "\n".join(lines)
 
 
@@ -202,7 +288,7 @@ def write_section(name: str, body: str, command: str) -> None:
     BENCHMARKS_MD.write_text(text)
 
 
-STUDIES = {"equal-spp": equal_spp, "deadline": deadline}
+STUDIES = {"equal-spp": equal_spp, "profile": profile, "deadline": deadline}
 
 
 def main(argv=None) -> int:
@@ -220,7 +306,13 @@ def main(argv=None) -> int:
     d = sub.add_parser("_deadline")
     d.add_argument("--scene", required=True)
     d.add_argument("--reps", type=int, required=True)
+    pr = sub.add_parser("_profile")
+    for name, kind in (("--scene", str), ("--spp", int), ("--max-depth", int)):
+        pr.add_argument(name, type=kind, required=True)
     args = parser.parse_args(argv)
+    if args.study == "_profile":
+        profile_worker(args)
+        return 0
     if args.study == "_worker":
         worker(args)
         return 0

@@ -24,6 +24,10 @@ MIN_WAVE = 256
 #: Paths in flight below which a drain is not worth planning for: cut by the
 #: deadline, so few paths bias the image by a negligible share of its samples.
 DRAIN_END = 2048
+#: No wave may be predicted to take more than this share of the time left:
+#: waves shrink as the deadline nears, so that the last one, whose misfit is
+#: the overshoot, is small.
+SHRINK = 0.5
 #: First waves under a deadline, before the cost model has data.
 PROBE_WAVE = 4096
 #: Below this share of live slots, a wave runs on the live slots only.
@@ -102,8 +106,9 @@ class Planner:
         candidates = n_alive + n_camera
         if candidates == 0:
             return WavePlan("subset", 0, 0)
-        if (n_camera and self._in_place_possible(candidates)
-                and self._in_place_cost() + self.drain_time(self.capacity * self.survival)
+        in_place = self._in_place_cost()
+        if (n_camera and self._in_place_possible(candidates) and in_place <= SHRINK * time_left
+                and in_place + self.drain_time(self.capacity * self.survival)
                 + reserve <= time_left):
             return WavePlan("in_place", self.capacity, n_camera)
         # A subset wave of l lanes leaves at most n_alive + l paths to finish:
@@ -112,7 +117,7 @@ class Planner:
         room = time_left - fin.upper(n_alive) - 2.0 * sub.spread
         per_lane = 1.05 * (sub.per_lane + fin.per_lane)
         lanes = int(max(0.0, room / 1.05 - sub.fixed) / per_lane) if per_lane > 0 else 0
-        lanes = min(lanes, candidates, self.largest_wave)
+        lanes = min(lanes, candidates, self.largest_wave, sub.lanes_within(SHRINK * time_left))
         if sub.samples < 3:
             # Until the model has seen a few waves, probe with small ones.
             lanes = min(lanes, PROBE_WAVE << (2 * sub.samples))

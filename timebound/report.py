@@ -11,7 +11,8 @@ from dataclasses import asdict, dataclass, field
 class Report:
     """Budget and time (seconds), work done, and whether it finished.
 
-    ``elapsed`` runs from the call of ``render()`` to its return; ``overshoot``
+    ``pixel_coverage`` is the share of pixels that got sample weight (the
+    others were filled from their neighbours). ``elapsed`` runs from the call of ``render()`` to its return; ``overshoot``
     is ``max(0, elapsed - budget)``. ``completed`` is true when every planned
     camera sample was traced to the end of its path and no shadow ray is left
     pending. ``cold`` is true when this render compiled kernels (the first in a
@@ -30,6 +31,7 @@ class Report:
     rays: dict = field(default_factory=lambda: {"camera": 0, "bounce": 0, "shadow": 0})
     samples_planned: int = 0
     samples_traced: int = 0
+    pixel_coverage: float = 0.0
     paths_in_flight: int = 0
     shadows_pending: int = 0
     width: int = 0

@@ -20,6 +20,7 @@ import drjit as dr
 import mitsuba as mi
 import numpy as np
 
+from .film import coverage, pull_push
 from .planner import Planner, costs_of
 from .integrators.records import Records
 from .integrators.wave import (CameraSetup, WaveSettings, run_wave, spawn_camera_records,
@@ -53,6 +54,7 @@ class WaveStages:
 class RenderOutput:
     tensor: mi.TensorXf
     report: Report
+    coverage: np.ndarray
 
 
 class _Interrupt:
@@ -149,7 +151,8 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
         if pool.n_alive and settings.deferred:
             report.rays["shadow"] += pool.settle_shadows(scene, pool.pending_slots())
         report.shadows_pending = pool.pending_shadows()
-        tensor = develop(film, block, pool)
+        tensor, covered = develop(film, block, pool)
+        report.pixel_coverage = float(covered.mean())
         report.develop_time = time.perf_counter() - t_finish
         # Only a finish with paths in flight says what they cost; without,
         # develop is a small fixed cost that the model's fixed term covers.
@@ -161,7 +164,7 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
     report.cold = kernels.compiled
     report.cost_model = costs_of(id(scene))
     report.elapsed = time.perf_counter() - start
-    return RenderOutput(tensor=tensor, report=report)
+    return RenderOutput(tensor=tensor, report=report, coverage=covered)
 
 
 def _select(pool: Pool, policy, lanes: int, n_camera: int, next_rank: int):
@@ -181,9 +184,11 @@ def _select(pool: Pool, policy, lanes: int, n_camera: int, next_rank: int):
     return np.concatenate([live_slots, free_slots]), len(live_slots)
 
 
-def develop(film: mi.Film, block: mi.ImageBlock, pool: Pool) -> mi.TensorXf:
+def develop(film: mi.Film, block: mi.ImageBlock, pool: Pool):
     """Normalise the film; paths still in flight count with what they have
-    gathered so far (their camera sample was traced)."""
+    gathered so far (their camera sample was traced). Pixels without any
+    sample weight are filled from their neighbours. Returns the image tensor
+    and the coverage (H x W bool: which pixels got sample weight)."""
     film.prepare([])
     film.put_block(block)
     live_slots = dr.compress(pool.records.alive) if pool.n_alive else None
@@ -192,9 +197,13 @@ def develop(film: mi.Film, block: mi.ImageBlock, pool: Pool) -> mi.TensorXf:
         splat_paths(live, dr.gather(Records, pool.records, live_slots))
         film.put_block(live)
     tensor = film.develop()
+    weights = np.array(film.bitmap(raw=True), copy=False)[..., -1]
+    covered = coverage(weights)
+    if covered.any() and not covered.all():
+        tensor = mi.TensorXf(pull_push(np.array(tensor), weights))
     dr.eval(tensor)
     dr.sync_thread()
-    return tensor
+    return tensor, covered
 
 
 class _KernelLog:
