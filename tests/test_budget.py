@@ -87,3 +87,16 @@ def test_fill_keeps_traced_pixels_and_fills_holes():
     assert np.all(filled[weights == 0] > 0)
     flat = pull_push(np.where(weights[..., None] > 0, 0.25, 0).astype(np.float32), weights)
     assert np.allclose(flat, 0.25)
+
+
+def test_timeline_keeps_snapshots_off_the_clock(scene):
+    result = timebound.render(scene, budget=0.3, spp=512, pool_capacity=1 << 16,
+                              timeline=[0.05, 0.1, 0.2])
+    times = [t for t, _ in result.timeline]
+    assert len(times) == 3 and times == sorted(times)
+    assert all(t >= asked for t, asked in zip(times, [0.05, 0.1, 0.2]))
+    for _, image in result.timeline:
+        assert image.shape == (48, 64, 3) and np.isfinite(image).all() and image.mean() > 0
+    assert result.report.elapsed < 0.3 + 0.5
+    with pytest.raises(ValueError, match="timeline"):
+        timebound.render(scene, budget=0.1, timeline=[-1])

@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
+import math
 import os
 import re
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import mitsuba as mi
@@ -25,6 +26,8 @@ class Result:
     report: Report
     #: H x W bool: the pixels that got sample weight (the others were filled).
     coverage: np.ndarray | None = None
+    #: (render time in seconds, H x W x 3 image) pairs asked for by ``timeline``.
+    timeline: list = field(default_factory=list)
 
     @property
     def image(self) -> np.ndarray:
@@ -100,7 +103,7 @@ def scene_options(scene: mi.Scene) -> dict:
 
 
 def render(scene, budget: float | None = None, spp: int | None = None, seed: int = 0,
-           sensor: int = 0, progress=None, **options) -> Result:
+           sensor: int = 0, progress=None, timeline=(), **options) -> Result:
     """Render ``scene`` and return its best image by the deadline.
 
     ``budget``: wall-clock seconds from this call to its return, not counting
@@ -109,7 +112,10 @@ def render(scene, budget: float | None = None, spp: int | None = None, seed: int
     the scene's sampler). Further options: ``max_depth``, ``rr_depth``,
     ``hide_emitters``, ``shadows``, ``policy``, ``wave_size``,
     ``pool_capacity`` (see :class:`timebound.RenderOptions`); where not given,
-    the scene's own integrator settings apply.
+    the scene's own integrator settings apply. ``progress``: called after
+    each wave with the fraction done. ``timeline``: render times (seconds) at
+    which to keep the image the render would return if stopped there
+    (``Result.timeline``; the snapshots' own cost is kept off the clock).
     """
     scene = load(scene)
     start = time.perf_counter()
@@ -119,13 +125,18 @@ def render(scene, budget: float | None = None, spp: int | None = None, seed: int
                         f"accepted: {', '.join(RenderOptions.names())}")
     if isinstance(budget, int) and not isinstance(budget, bool):
         budget = float(budget)
+    for t in timeline:
+        if isinstance(t, bool) or not isinstance(t, (int, float)) or not 0 <= t < math.inf:
+            raise ValueError(f"timeline: expected render times in seconds >= 0, got {t!r}")
     chosen = {**scene_options(scene), **options, "budget": budget, "spp": spp, "seed": seed}
     opts = RenderOptions(**chosen)
     sensors = scene.sensors()
     if not sensors:
         raise ValueError("render(): the scene has no sensor")
-    output = render_scene(scene, sensors[sensor], opts, start=start, progress=progress)
-    return Result(tensor=output.tensor, report=output.report, coverage=output.coverage)
+    output = render_scene(scene, sensors[sensor], opts, start=start, progress=progress,
+                          timeline=tuple(timeline))
+    return Result(tensor=output.tensor, report=output.report, coverage=output.coverage,
+                  timeline=output.timeline)
 
 
 def warmup(scene, **options) -> Report:

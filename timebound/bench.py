@@ -38,6 +38,8 @@ EQUAL_SPP_METHODS = {
     "path": {},
     "timebound": {},
     "timebound-immediate": {"shadows": "immediate"},
+    "timebound, pool 2^18": {"pool_capacity": 1 << 18},
+    "timebound, pool 2^17": {"pool_capacity": 1 << 17},
 }
 
 

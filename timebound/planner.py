@@ -24,9 +24,9 @@ MIN_WAVE = 256
 #: Paths in flight below which a drain is not worth planning for: cut by the
 #: deadline, so few paths bias the image by a negligible share of its samples.
 DRAIN_END = 2048
-#: No wave may be predicted to take more than this share of the time left:
-#: waves shrink as the deadline nears, so that the last one, whose misfit is
-#: the overshoot, is small.
+#: No wave's per-lane work may be predicted to take more than this share of
+#: the time left: waves shrink as the deadline nears, so that the last one,
+#: whose misfit (which grows with its size) is the overshoot, is small.
 SHRINK = 0.5
 #: First waves under a deadline, before the cost model has data.
 PROBE_WAVE = 4096
@@ -117,7 +117,8 @@ class Planner:
         room = time_left - fin.upper(n_alive) - 2.0 * sub.spread
         per_lane = 1.05 * (sub.per_lane + fin.per_lane)
         lanes = int(max(0.0, room / 1.05 - sub.fixed) / per_lane) if per_lane > 0 else 0
-        lanes = min(lanes, candidates, self.largest_wave, sub.lanes_within(SHRINK * time_left))
+        shrink = int(SHRINK * time_left / max(sub.per_lane, 1e-12))
+        lanes = min(lanes, candidates, self.largest_wave, shrink)
         if sub.samples < 3:
             # Until the model has seen a few waves, probe with small ones.
             lanes = min(lanes, PROBE_WAVE << (2 * sub.samples))

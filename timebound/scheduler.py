@@ -55,6 +55,7 @@ class RenderOutput:
     tensor: mi.TensorXf
     report: Report
     coverage: np.ndarray
+    timeline: list
 
 
 class _Interrupt:
@@ -79,10 +80,19 @@ class _Interrupt:
 
 
 def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
-                 start: float | None = None, progress=None) -> RenderOutput:
+                 start: float | None = None, progress=None,
+                 timeline: tuple = ()) -> RenderOutput:
     """Render ``sensor``'s view of ``scene`` under ``options``. ``start`` is
-    the ``time.perf_counter()`` at which the caller's clock started."""
+    the ``time.perf_counter()`` at which the caller's clock started.
+
+    ``timeline``: render times (seconds of the render's own clock) at which
+    to keep a snapshot of the image it would return if stopped there. Each
+    is taken after the first wave that ends past its time; the time a
+    snapshot takes is kept out of the render's clock (the deadline moves by
+    as much), so snapshots do not change what the render does in its time."""
     start = time.perf_counter() if start is None else start
+    pending_snapshots = sorted(float(t) for t in timeline)
+    snapshots = []
     budget = options.budget
     deadline = math.inf if budget is None or math.isinf(budget) else start + budget
 
@@ -139,6 +149,15 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
             report.rays["camera"] += result.camera
             report.rays["bounce"] += result.bounce
             report.rays["shadow"] += result.shadow
+            if pending_snapshots and time.perf_counter() - start >= pending_snapshots[0]:
+                t_snap = time.perf_counter()
+                at = t_snap - start
+                while pending_snapshots and at >= pending_snapshots[0]:
+                    pending_snapshots.pop(0)
+                snapshots.append((at, _snapshot(scene, film, block, pool, settings)))
+                paused = time.perf_counter() - t_snap
+                start += paused
+                deadline += paused
             if progress is not None:
                 progress(next_rank / total if deadline == math.inf
                          else min(1.0, (time.perf_counter() - start) / budget))
@@ -164,7 +183,7 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
     report.cold = kernels.compiled
     report.cost_model = costs_of(id(scene))
     report.elapsed = time.perf_counter() - start
-    return RenderOutput(tensor=tensor, report=report, coverage=covered)
+    return RenderOutput(tensor=tensor, report=report, coverage=covered, timeline=snapshots)
 
 
 def _select(pool: Pool, policy, lanes: int, n_camera: int, next_rank: int):
@@ -182,6 +201,15 @@ def _select(pool: Pool, policy, lanes: int, n_camera: int, next_rank: int):
         live_slots = live_slots[np.sort(top[top < len(live_slots)])]
         free_slots = free_slots[:lanes - len(live_slots)]
     return np.concatenate([live_slots, free_slots]), len(live_slots)
+
+
+def _snapshot(scene, film, block, pool, settings) -> np.ndarray:
+    """The image the render would return now (deferred shadows settled:
+    tracing them early is as unbiased as tracing them with the next bounce)."""
+    if pool.n_alive and settings.deferred:
+        pool.settle_shadows(scene, pool.pending_slots())
+    tensor, _ = develop(film, block, pool)
+    return np.array(tensor, dtype=np.float32)[..., :3]
 
 
 def develop(film: mi.Film, block: mi.ImageBlock, pool: Pool):
