@@ -11,6 +11,9 @@ Studies:
 * ``profile``: where the time of a complete render goes, per stage of a wave
   (Dr.Jit's kernel history), next to Mitsuba's ``path`` as a megakernel and
   as Mitsuba's own wavefront (loop recording off).
+* ``error``: run time against error: scenes x budgets x methods x seeds, each
+  image measured against a converged ``path`` reference; a CSV, a table of
+  medians and plots of error against time.
 * ``deadline``: renders under budgets from 20 ms to 2 s with warm kernels, on
   an idle machine and with a second process busy on one core: overshoot and
   the share of the budget used.
@@ -117,20 +120,23 @@ def profile_worker(args) -> None:
     import drjit as dr
     import mitsuba as mi
     import timebound
-    from timebound import pool as pool_module, scheduler
+    from timebound import scheduler
 
     scene = timebound.load(ROOT / "scenes" / args.scene)
     stage_ms = {}
 
+    def collect(name):
+        ms = sum(e.get("execution_time", 0.0) for e in dr.kernel_history())
+        stage_ms[name] = stage_ms.get(name, 0.0) + ms
+
     def timed(name, fn):
         def wrapper(*a, **k):
             dr.sync_thread()
-            dr.kernel_history()
+            collect("other")
             out = fn(*a, **k)
             dr.eval(out)
             dr.sync_thread()
-            ms = sum(e.get("execution_time", 0.0) for e in dr.kernel_history())
-            stage_ms[name] = stage_ms.get(name, 0.0) + ms
+            collect(name)
             return out
         return wrapper
 
@@ -138,15 +144,15 @@ def profile_worker(args) -> None:
         pass
     for name in ("spawn", "bounce", "splat"):
         setattr(Profiled, name, timed(name, getattr(scheduler.WaveStages, name)))
-    for name in ("_spawn", "advance_all", "advance_slots", "_finish"):
-        setattr(pool_module.Pool, name, timed("pool." + name, getattr(pool_module.Pool, name)))
     scheduler.WaveStages = Profiled
     dr.set_flag(dr.JitFlag.KernelHistory, True)
     timebound.render(scene, spp=args.spp, max_depth=args.max_depth)
+    dr.kernel_history()
     stage_ms.clear()
     t0 = time.perf_counter()
     timebound.render(scene, spp=args.spp, max_depth=args.max_depth)
     wall = time.perf_counter() - t0
+    collect("other")
     dr.set_flag(dr.JitFlag.KernelHistory, False)
     result = {"timebound_wall_s": wall, "stages_ms": stage_ms}
     integrator = mi.load_dict({"type": "path", "max_depth": args.max_depth})
@@ -172,26 +178,137 @@ def profile(rounds: int, reps: int, scene: str = "cornell-box.xml", spp: int = 6
     out = json.loads(subprocess.run(cmd, check=True, capture_output=True, text=True,
                                     cwd=ROOT).stdout.strip().splitlines()[-1])
     stages = out["stages_ms"]
-    spawn = stages.get("spawn", 0.0) + stages.get("pool._spawn", 0.0)
-    rows = [("camera records born (spawn, scatter into the pool)", spawn),
+    rows = [("camera records born (ray generation, RNG seeding)", stages.get("spawn", 0.0)),
             ("bounce (intersect, emission, light sampling, shadow tests, BSDF, RR)",
              stages.get("bounce", 0.0)),
-            ("splat of finished paths (compress, gather, ImageBlock.put)",
-             stages.get("pool._finish", 0.0)),
-            ("gather/scatter of subset waves, evaluation of the records",
-             stages.get("pool.advance_all", 0.0) + stages.get("pool.advance_slots", 0.0))]
+            ("splat of finished paths (ImageBlock.put)", stages.get("splat", 0.0)),
+            ("the rest: scatter of new records, gather/scatter of subset waves, compress, "
+             "counts, develop", stages.get("other", 0.0))]
+    total = sum(ms for _, ms in rows)
     lines = [f"Scene `{scene}`, {spp} spp, `max_depth` {max_depth}, default options. Kernel "
-             "execution time per stage of one complete render (each stage evaluated and "
-             "synchronised on its own, so the sum exceeds a normal render's kernel time "
-             "slightly); Mitsuba's `path` in the same process, median of 3.", "",
-             "| stage | kernel time (ms) |", "|---|---|"]
-    lines += [f"| {name} | {ms:.0f} |" for name, ms in rows]
+             "execution time per stage of one complete render, from Dr.Jit's kernel history "
+             "(each stage evaluated and synchronised on its own, which splits a few fused "
+             "kernels); Mitsuba's `path` in the same process, median of 3.", "",
+             "| stage | kernel time (ms) | share |", "|---|---|---|"]
+    lines += [f"| {name} | {ms:.0f} | {ms / total:.0%} |" for name, ms in rows]
     lines += ["", "| render | wall time (s) |", "|---|---|",
               f"| timebound, stages synchronised one by one | {out['timebound_wall_s']:.3f} |",
               f"| Mitsuba `path`, megakernel | {out['path megakernel_s']:.3f} |",
               f"| Mitsuba `path`, wavefront (loop recording off) | "
               f"{out['path wavefront_s']:.3f} |"]
     return "\n".join(lines)
+
+
+ERROR_SCENES = {"cornell-box.xml": {"res": "128"}, "two-spheres.xml": {}}
+ERROR_BUDGETS = (0.02, 0.05, 0.1, 0.25, 0.5)
+ERROR_METHODS = ("timebound", "scanline", "random", "mitsuba-progressive", "mitsuba-spp")
+DOCS = ROOT / "docs" / "bench"
+
+
+def error_worker(args) -> None:
+    """One method in its own process, over every scene, budget and seed."""
+    import mitsuba as mi
+    import timebound
+    from timebound import baselines, metrics
+    from timebound.reference import reference
+
+    rows = []
+    for name, params in ERROR_SCENES.items():
+        path = ROOT / "scenes" / name
+        scene = mi.load_file(str(path), **params)
+        max_depth = timebound.api.scene_options(scene).get("max_depth", -1)
+        ref, _ = reference(path, spp=args.ref_spp, max_depth=max_depth, params=params)
+        if args.method.startswith("mitsuba"):
+            spp_planner = baselines.SppPlanner(scene, max_depth)
+            baselines.mitsuba_progressive(scene, 0.0, max_depth)
+
+            def run(budget, seed):
+                if args.method == "mitsuba-spp":
+                    return spp_planner(scene, budget, seed)
+                return baselines.mitsuba_progressive(scene, budget, max_depth, seed)
+        else:
+            policy = "weight" if args.method == "timebound" else args.method
+            timebound.warmup(scene, policy=policy)
+
+            def run(budget, seed):
+                r = timebound.render(scene, budget=budget, spp=4096, seed=seed, policy=policy)
+                return r.image, r.report.elapsed, r.report.rays_total
+        for budget in ERROR_BUDGETS:
+            for seed in range(args.seeds):
+                image, elapsed, work = run(budget, seed)
+                rows.append({"scene": name, "method": args.method, "budget": budget,
+                             "seed": seed, "elapsed": elapsed,
+                             "overshoot": max(0.0, elapsed - budget),
+                             "relmse": metrics.relmse(image, ref),
+                             "rmse": metrics.rmse(image, ref),
+                             "psnr": metrics.psnr(image, ref), "work": work,
+                             "peak_rss_mib": resource.getrusage(
+                                 resource.RUSAGE_SELF).ru_maxrss / 1024})
+    print(json.dumps(rows))
+
+
+def error(rounds: int, reps: int, progress=print, ref_spp: int = 512) -> str:
+    import csv
+    rows = []
+    for method in ERROR_METHODS:
+        progress(f"error: {method}")
+        cmd = [sys.executable, "-m", "timebound.bench", "_error", "--method", method,
+               "--seeds", str(max(1, reps)), "--ref-spp", str(ref_spp)]
+        out = subprocess.run(cmd, check=True, capture_output=True, text=True, cwd=ROOT)
+        rows += json.loads(out.stdout.strip().splitlines()[-1])
+    DOCS.mkdir(parents=True, exist_ok=True)
+    with open(DOCS / "error.csv", "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    _error_plots(rows)
+
+    def median(scene, method, budget, key):
+        return float(np.median([r[key] for r in rows if (r["scene"], r["method"], r["budget"])
+                                == (scene, method, budget)]))
+    scenes = ", ".join(f"`{name}` {params or ''}" for name, params in ERROR_SCENES.items())
+    lines = [f"Scenes {scenes}; "
+             f"each method in its own process after its warm-up; {max(1, reps)} seeds; "
+             f"reference: Mitsuba `path`, {ref_spp} spp. Median relMSE (lower is better) "
+             f"and, last column, timebound's relMSE over the best Mitsuba baseline's. "
+             f"All rows: `docs/bench/error.csv`; plots: `docs/bench/error-*.png`.", "",
+             "| scene | budget (s) | " + " | ".join(ERROR_METHODS) + " | timebound / best Mitsuba |",
+             "|---|---|" + "---|" * len(ERROR_METHODS) + "---|"]
+    for scene in ERROR_SCENES:
+        for budget in ERROR_BUDGETS:
+            vals = {m: median(scene, m, budget, "relmse") for m in ERROR_METHODS}
+            best = min(vals["mitsuba-progressive"], vals["mitsuba-spp"])
+            lines.append(f"| {scene} | {budget:g} | " + " | ".join(f"{vals[m]:.4g}"
+                         for m in ERROR_METHODS) + f" | {vals['timebound'] / best:.2f} |")
+    return "\n".join(lines)
+
+
+def _error_plots(rows) -> None:
+    try:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return
+    for scene in ERROR_SCENES:
+        fig, ax = plt.subplots(figsize=(5, 3.6), dpi=100)
+        for method in ERROR_METHODS:
+            sel = [r for r in rows if r["scene"] == scene and r["method"] == method]
+            budgets = sorted({r["budget"] for r in sel})
+            med = [np.median([r["relmse"] for r in sel if r["budget"] == b]) for b in budgets]
+            lo = [np.min([r["relmse"] for r in sel if r["budget"] == b]) for b in budgets]
+            hi = [np.max([r["relmse"] for r in sel if r["budget"] == b]) for b in budgets]
+            ax.plot(budgets, med, marker="o", label=method)
+            ax.fill_between(budgets, lo, hi, alpha=0.15)
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("budget (s)")
+        ax.set_ylabel("relMSE")
+        ax.set_title(scene)
+        ax.legend(fontsize=7)
+        fig.tight_layout()
+        fig.savefig(DOCS / f"error-{Path(scene).stem}.png")
+        plt.close(fig)
 
 
 def worker(args) -> None:
@@ -290,7 +407,7 @@ def write_section(name: str, body: str, command: str) -> None:
     BENCHMARKS_MD.write_text(text)
 
 
-STUDIES = {"equal-spp": equal_spp, "profile": profile, "deadline": deadline}
+STUDIES = {"equal-spp": equal_spp, "profile": profile, "deadline": deadline, "error": error}
 
 
 def main(argv=None) -> int:
@@ -308,10 +425,17 @@ def main(argv=None) -> int:
     d = sub.add_parser("_deadline")
     d.add_argument("--scene", required=True)
     d.add_argument("--reps", type=int, required=True)
+    e = sub.add_parser("_error")
+    e.add_argument("--method", required=True)
+    e.add_argument("--seeds", type=int, required=True)
+    e.add_argument("--ref-spp", type=int, required=True)
     pr = sub.add_parser("_profile")
     for name, kind in (("--scene", str), ("--spp", int), ("--max-depth", int)):
         pr.add_argument(name, type=kind, required=True)
     args = parser.parse_args(argv)
+    if args.study == "_error":
+        error_worker(args)
+        return 0
     if args.study == "_profile":
         profile_worker(args)
         return 0

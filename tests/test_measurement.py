@@ -1,0 +1,75 @@
+"""The instrument measures what it claims: references, metrics, baselines."""
+
+import numpy as np
+import pytest
+
+import mitsuba as mi
+import timebound
+from timebound import baselines, metrics
+from timebound.reference import reference
+
+from conftest import SCENES
+
+
+def plane_under_sky(albedo=0.5, sky=2.0, res=16) -> dict:
+    """A diffuse plane filling the view under a constant sky: every pixel's
+    radiance is albedo * sky exactly (the plane cannot see itself)."""
+    return {
+        "type": "scene",
+        "integrator": {"type": "path", "max_depth": -1},
+        "sensor": {"type": "perspective", "fov": 30,
+                   "to_world": mi.ScalarTransform4f().look_at(origin=[0, 0, 3], target=[0, 0, 0],
+                                                               up=[0, 1, 0]),
+                   "film": {"type": "hdrfilm", "width": res, "height": res,
+                            "pixel_format": "rgb", "rfilter": {"type": "box"}}},
+        "sky": {"type": "constant", "radiance": {"type": "rgb", "value": sky}},
+        "plane": {"type": "rectangle", "to_world": mi.ScalarTransform4f().scale(10),
+                  "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb", "value": albedo}}},
+    }
+
+
+def test_metrics_on_an_analytic_reference():
+    """Against the known image, the error is the estimator's noise alone:
+    two independent renders a and b differ by twice the variance, so
+    relMSE(a, truth) ~ relMSE(a, b) / 2; a bias would add to the first."""
+    truth = np.full((16, 16, 3), 0.5 * 2.0, np.float32)
+    scene = timebound.load(plane_under_sky())
+    a = timebound.render(scene, spp=64, seed=1).image
+    b = timebound.render(scene, spp=64, seed=2).image
+    noise = metrics.relmse(a, b) / 2
+    assert 0 < metrics.relmse(a, truth) < 2.0 * noise
+    # The mean over 256 pixels: within 4 standard errors of the truth.
+    assert abs(a.mean() - 1.0) < 4 * np.sqrt(2 * noise * 1.01 / a[..., 0].size)
+    assert metrics.psnr(a, truth) == pytest.approx(
+        10 * np.log10(1.0 / metrics.mse(a, truth)))
+
+
+def test_a_method_that_does_nothing_scores_worse_than_one_that_renders():
+    scene = timebound.load(plane_under_sky())
+    truth = np.full((16, 16, 3), 1.0, np.float32)
+    nothing = timebound.render(scene, budget=0.0, spp=16).image
+    something = timebound.render(scene, spp=4).image
+    assert metrics.relmse(nothing, truth) > 10 * metrics.relmse(something, truth)
+
+
+def test_reference_is_cached_and_keyed_by_settings(tmp_path, monkeypatch):
+    monkeypatch.setenv("TIMEBOUND_CACHE", str(tmp_path))
+    path = SCENES / "cornell-box.xml"
+    a, meta_a = reference(path, spp=4, params={"res": 12})
+    b, meta_b = reference(path, spp=4, params={"res": 12})
+    assert np.array_equal(a, b) and meta_a["key"] == meta_b["key"]
+    assert a.shape == (12, 12, 3) and meta_a["spp"] == 4 and meta_a["noise_relmse"] > 0
+    c, meta_c = reference(path, spp=8, params={"res": 12})
+    assert meta_c["key"] != meta_a["key"]
+    assert len(list(tmp_path.rglob("*.npy"))) == 2
+
+
+def test_mitsuba_baselines_respect_the_budget_and_average_passes():
+    scene = timebound.load(plane_under_sky())
+    baselines.mitsuba_progressive(scene, 0.0)
+    image, elapsed, passes = baselines.mitsuba_progressive(scene, 0.2)
+    assert passes >= 2 and elapsed < 0.2 + 0.3
+    assert np.abs(image.mean() - 1.0) < 0.05
+    planner = baselines.SppPlanner(scene)
+    image, elapsed, spp = planner(scene, 0.2)
+    assert spp >= 1 and np.isfinite(image).all()
