@@ -236,6 +236,27 @@ def run_wave(scene: mi.Scene, rec: Records, settings: WaveSettings):
     return out, shadows, finished
 
 
+def trace_paths(scene: mi.Scene, rec: Records, settings: WaveSettings):
+    """Trace every lane's path to its end in one kernel: the bounce of
+    :func:`run_wave` inside a symbolic loop, shadow rays tested at once
+    (inside one kernel there is no later wave to defer them to). Returns the
+    final records and, per lane, the bounce and shadow rays traced."""
+    immediate = WaveSettings(max_depth=settings.max_depth, rr_depth=settings.rr_depth,
+                             hide_emitters=settings.hide_emitters, deferred=False)
+    n = dr.width(rec.alive)
+    bounces, shadows = dr.zeros(mi.UInt32, n), dr.zeros(mi.UInt32, n)
+
+    def body(rec, bounces, shadows):
+        bounces += mi.UInt32(rec.alive)
+        rec, traced, _ = run_wave(scene, rec, immediate)
+        return rec, bounces, shadows + traced
+
+    rec, bounces, shadows = dr.while_loop((rec, bounces, shadows),
+                                          lambda rec, b, s: rec.alive, body,
+                                          label="timebound.trace_paths")
+    return rec, bounces, shadows
+
+
 def run_shadow_wave(scene: mi.Scene, rec: Records):
     """Trace only the pending shadow rays of these records, taking back the
     light of those that are blocked. Used to settle deferred shadows when no

@@ -157,4 +157,5 @@ def warmup(scene, **options) -> Report:
     render(scene, spp=spp, **{**options, "wave_size": max(1, capacity // 8)})
     planner.forget(id(scene))
     render(scene, spp=spp, budget=0.3, **options)
-    return render(scene, spp=spp, budget=0.1, **options).report
+    render(scene, spp=spp, budget=0.1, **options)
+    return render(scene, spp=spp, budget=0.05, **options).report

@@ -39,10 +39,11 @@ BENCHMARKS_MD = ROOT / "BENCHMARKS.md"
 
 EQUAL_SPP_METHODS = {
     "path": {},
-    "timebound": {},
-    "timebound-immediate": {"shadows": "immediate"},
-    "timebound, pool 2^18": {"pool_capacity": 1 << 18},
-    "timebound, pool 2^17": {"pool_capacity": 1 << 17},
+    "timebound (default: paths)": {},
+    "timebound, weight": {"policy": "weight"},
+    "timebound, weight, immediate shadows": {"policy": "weight", "shadows": "immediate"},
+    "timebound, weight, pool 2^18": {"policy": "weight", "pool_capacity": 1 << 18},
+    "timebound, weight, pool 2^17": {"policy": "weight", "pool_capacity": 1 << 17},
 }
 
 
@@ -146,15 +147,19 @@ def profile_worker(args) -> None:
         setattr(Profiled, name, timed(name, getattr(scheduler.WaveStages, name)))
     scheduler.WaveStages = Profiled
     dr.set_flag(dr.JitFlag.KernelHistory, True)
-    timebound.render(scene, spp=args.spp, max_depth=args.max_depth)
+    timebound.render(scene, spp=args.spp, max_depth=args.max_depth, policy="weight")
     dr.kernel_history()
     stage_ms.clear()
     t0 = time.perf_counter()
-    timebound.render(scene, spp=args.spp, max_depth=args.max_depth)
+    timebound.render(scene, spp=args.spp, max_depth=args.max_depth, policy="weight")
     wall = time.perf_counter() - t0
     collect("other")
     dr.set_flag(dr.JitFlag.KernelHistory, False)
-    result = {"timebound_wall_s": wall, "stages_ms": stage_ms}
+    timebound.render(scene, spp=args.spp, max_depth=args.max_depth)
+    t0 = time.perf_counter()
+    timebound.render(scene, spp=args.spp, max_depth=args.max_depth)
+    result = {"timebound_wall_s": wall, "stages_ms": stage_ms,
+              "paths_wall_s": time.perf_counter() - t0}
     integrator = mi.load_dict({"type": "path", "max_depth": args.max_depth})
     for mode, record in (("path megakernel", True), ("path wavefront", False)):
         dr.set_flag(dr.JitFlag.LoopRecord, record)
@@ -185,14 +190,18 @@ def profile(rounds: int, reps: int, scene: str = "cornell-box.xml", spp: int = 6
             ("the rest: scatter of new records, gather/scatter of subset waves, compress, "
              "counts, develop", stages.get("other", 0.0))]
     total = sum(ms for _, ms in rows)
-    lines = [f"Scene `{scene}`, {spp} spp, `max_depth` {max_depth}, default options. Kernel "
+    lines = [f"Scene `{scene}`, {spp} spp, `max_depth` {max_depth}, policy `weight` (one "
+             "bounce per wave, the stages below). Kernel "
              "execution time per stage of one complete render, from Dr.Jit's kernel history "
              "(each stage evaluated and synchronised on its own, which splits a few fused "
              "kernels); Mitsuba's `path` in the same process, median of 3.", "",
              "| stage | kernel time (ms) | share |", "|---|---|---|"]
     lines += [f"| {name} | {ms:.0f} | {ms / total:.0%} |" for name, ms in rows]
     lines += ["", "| render | wall time (s) |", "|---|---|",
-              f"| timebound, stages synchronised one by one | {out['timebound_wall_s']:.3f} |",
+              f"| timebound `weight`, stages synchronised one by one | "
+              f"{out['timebound_wall_s']:.3f} |",
+              f"| timebound `paths` (default; whole paths per kernel) | "
+              f"{out['paths_wall_s']:.3f} |",
               f"| Mitsuba `path`, megakernel | {out['path megakernel_s']:.3f} |",
               f"| Mitsuba `path`, wavefront (loop recording off) | "
               f"{out['path wavefront_s']:.3f} |"]
@@ -201,8 +210,9 @@ def profile(rounds: int, reps: int, scene: str = "cornell-box.xml", spp: int = 6
 
 ERROR_SCENES = {"cornell-box.xml": {"res": "128"}, "two-spheres.xml": {}}
 ERROR_BUDGETS = (0.02, 0.05, 0.1, 0.25, 0.5)
-ERROR_METHODS = ("timebound", "scanline", "random", "mitsuba-progressive", "mitsuba-spp")
+ERROR_METHODS = ("paths", "weight", "scanline", "random", "mitsuba-progressive", "mitsuba-spp")
 DOCS = ROOT / "docs" / "bench"
+DEFAULT_POLICY = "paths"
 
 
 def error_worker(args) -> None:
@@ -227,7 +237,7 @@ def error_worker(args) -> None:
                     return spp_planner(scene, budget, seed)
                 return baselines.mitsuba_progressive(scene, budget, max_depth, seed)
         else:
-            policy = "weight" if args.method == "timebound" else args.method
+            policy = args.method
             timebound.warmup(scene, policy=policy)
 
             def run(budget, seed):
@@ -270,16 +280,16 @@ def error(rounds: int, reps: int, progress=print, ref_spp: int = 512) -> str:
     lines = [f"Scenes {scenes}; "
              f"each method in its own process after its warm-up; {max(1, reps)} seeds; "
              f"reference: Mitsuba `path`, {ref_spp} spp. Median relMSE (lower is better) "
-             f"and, last column, timebound's relMSE over the best Mitsuba baseline's. "
+             f"and, last column, the default policy's relMSE over the best Mitsuba baseline's. "
              f"All rows: `docs/bench/error.csv`; plots: `docs/bench/error-*.png`.", "",
-             "| scene | budget (s) | " + " | ".join(ERROR_METHODS) + " | timebound / best Mitsuba |",
+             "| scene | budget (s) | " + " | ".join(ERROR_METHODS) + " | default / best Mitsuba |",
              "|---|---|" + "---|" * len(ERROR_METHODS) + "---|"]
     for scene in ERROR_SCENES:
         for budget in ERROR_BUDGETS:
             vals = {m: median(scene, m, budget, "relmse") for m in ERROR_METHODS}
             best = min(vals["mitsuba-progressive"], vals["mitsuba-spp"])
             lines.append(f"| {scene} | {budget:g} | " + " | ".join(f"{vals[m]:.4g}"
-                         for m in ERROR_METHODS) + f" | {vals['timebound'] / best:.2f} |")
+                         for m in ERROR_METHODS) + f" | {vals[DEFAULT_POLICY] / best:.2f} |")
     return "\n".join(lines)
 
 

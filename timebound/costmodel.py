@@ -41,7 +41,10 @@ class LinearCost:
     def update(self, lanes: int, seconds: float) -> None:
         residual = seconds - self.predict(lanes)
         f = self.forget if self.samples else 0.0
-        self.spread = f * self.spread + (1 - f) * max(0.0, residual)
+        if self.samples >= 3:
+            # The first waves correct the priors; their misfit says nothing of
+            # how much the machine varies.
+            self.spread = self.forget * self.spread + (1 - self.forget) * max(0.0, residual)
         if self.per_lane * lanes < self.fixed:
             self.fixed = max(0.0, f * self.fixed + (1 - f) * (seconds - self.per_lane * lanes))
         else:
@@ -57,6 +60,11 @@ class LinearCost:
 def default_wave_cost() -> LinearCost:
     # Priors for a 2-core machine; replaced by measurements from the first waves.
     return LinearCost(fixed=3e-3, per_lane=1.5e-7)
+
+
+def default_path_cost() -> LinearCost:
+    # A whole path costs a few bounces.
+    return LinearCost(fixed=3e-3, per_lane=6e-7)
 
 
 def default_develop_cost() -> LinearCost:

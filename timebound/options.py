@@ -31,7 +31,7 @@ class RenderOptions:
     rr_depth: int = 5
     hide_emitters: bool = False
     shadows: str = "deferred"
-    policy: object = "weight"
+    policy: object = "paths"
     wave_size: int | None = None
     pool_capacity: int = DEFAULT_POOL_CAPACITY
 

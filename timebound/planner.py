@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .costmodel import LinearCost, default_develop_cost, default_wave_cost
+from .costmodel import LinearCost, default_develop_cost, default_path_cost, default_wave_cost
 
 #: Smallest wave worth launching under a deadline.
 MIN_WAVE = 256
@@ -38,7 +38,8 @@ _costs: dict[tuple, LinearCost] = {}
 
 
 def cost(scene_key, kind: str) -> LinearCost:
-    prior = default_develop_cost if kind.startswith("finish") else default_wave_cost
+    prior = (default_develop_cost if kind.startswith("finish") else
+             default_path_cost if kind == "paths" else default_wave_cost)
     return _costs.setdefault((scene_key, kind), prior())
 
 
@@ -63,9 +64,11 @@ class WavePlan:
 
 class Planner:
     def __init__(self, scene_key, shadows: str, capacity: int, largest_wave: int,
-                 deadline: float):
+                 deadline: float, whole_paths: bool = False):
         self.key, self.capacity, self.largest_wave = scene_key, capacity, largest_wave
         self.has_deadline = deadline != math.inf
+        self.whole_paths = whole_paths
+        self.paths = cost(scene_key, "paths")
         self.in_place = cost(scene_key, "in_place")
         self.subset = cost(scene_key, "subset")
         self.finish = cost(scene_key, "finish-" + shadows)
@@ -96,6 +99,8 @@ class Planner:
              remaining: int | None = None) -> WavePlan:
         """The next wave, for ``n_alive`` paths in flight, ``n_camera`` camera
         samples that could start now (of ``remaining`` not yet started)."""
+        if self.whole_paths:
+            return self._plan_paths(remaining if remaining is not None else n_camera, time_left)
         if not self.has_deadline:
             if self._in_place_possible(n_alive + n_camera):
                 return WavePlan("in_place", self.capacity, n_camera)
@@ -128,6 +133,20 @@ class Planner:
         if lanes < MIN_WAVE and not (ends_the_work and lanes >= 2):
             return WavePlan("subset", 0, 0)
         return WavePlan("subset", lanes, n_camera)
+
+    def _plan_paths(self, remaining: int, time_left: float) -> WavePlan:
+        """A wave of whole paths: as many camera samples as fit, with time
+        left to develop; nothing stays in flight, so nothing to drain."""
+        lanes = min(remaining, self.largest_wave)
+        if self.has_deadline:
+            m = self.paths
+            lanes = min(lanes, m.lanes_within(time_left - self.finish.upper(0)),
+                        int(SHRINK * time_left / max(m.per_lane, 1e-12)))
+            if m.samples < 3:
+                lanes = min(lanes, PROBE_WAVE << (2 * m.samples))
+            if lanes < MIN_WAVE and not (lanes == remaining and lanes >= 2):
+                return WavePlan("paths", 0, 0)
+        return WavePlan("paths", lanes, lanes)
 
     def _in_place_cost(self) -> float:
         """Until measured, an in-place wave is taken to cost what a subset

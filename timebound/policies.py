@@ -30,6 +30,9 @@ class Policy:
     sample 1, ...) in raster order, and every record equally urgent."""
 
     name = "policy"
+    #: True: each wave traces its camera samples to the end of their paths in
+    #: one kernel, and ``priority`` is never asked (there is nothing to order).
+    whole_paths = False
 
     def prepare(self, width: int, height: int, spp: int, seed: int) -> None:
         """Called once per render before the first wave."""
@@ -154,8 +157,20 @@ class WeightPolicy(ZOrderPolicy):
         return dr.max(records.beta) / mi.Float(self._spp)
 
 
+class PathsPolicy(ZOrderPolicy):
+    """Whole paths, pass after pass in the scrambled Z-order: each wave takes
+    the next camera samples and traces them to the end in one kernel, as
+    Mitsuba's megakernel does, so a sample costs one launch rather than one
+    per bounce and nothing is left in flight at the deadline. Rays are not
+    ordered by weight within a path; the deadline decides how many samples
+    each wave takes."""
+
+    name = "paths"
+    whole_paths = True
+
+
 BUILTIN_POLICIES = {cls.name: cls for cls in
-                    (WeightPolicy, ScanlinePolicy, RandomPolicy, ZOrderPolicy)}
+                    (WeightPolicy, PathsPolicy, ScanlinePolicy, RandomPolicy, ZOrderPolicy)}
 
 
 def resolve_policy(policy) -> Policy:

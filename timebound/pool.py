@@ -40,8 +40,20 @@ class Pool:
 
     def __init__(self, capacity: int):
         self.capacity = int(capacity)
-        self.records = Records.empty(self.capacity)
+        self._records = None
         self.n_alive = 0
+
+    @property
+    def records(self) -> Records:
+        """The slots, allocated on first use (a render of whole-path waves
+        never needs them)."""
+        if self._records is None:
+            self._records = Records.empty(self.capacity)
+        return self._records
+
+    @records.setter
+    def records(self, value: Records) -> None:
+        self._records = value
 
     @classmethod
     def acquire(cls, capacity: int) -> "Pool":
@@ -53,6 +65,8 @@ class Pool:
             cls._spare = None
             return cls(capacity)
         cls._spare = None
+        if pool._records is None:
+            return pool
         pool.records.alive = dr.zeros(mi.Bool, capacity)
         pool.records.s_pending = dr.zeros(mi.Bool, capacity)
         dr.make_opaque(pool.records.alive, pool.records.s_pending)
@@ -116,6 +130,24 @@ class Pool:
         dr.eval(self.records)
         return self._finish(stages, out, shadows, finished, lanes=lanes,
                             n_new=lanes - n_existing, n_bounce=n_existing)
+
+    def trace_whole_paths(self, stages, lanes: int, next_rank: int, pixels: int) -> WaveResult:
+        """A wave of ``lanes`` new camera samples traced to the end of their
+        paths in one kernel (born, traced and splatted without touching the
+        slots). A wave that covers whole passes takes them pixel by pixel, so
+        that neighbouring lanes trace neighbouring rays and splat to the
+        same pixel."""
+        lane = dr.arange(mi.UInt32, lanes)
+        if next_rank % pixels == 0 and lanes % pixels == 0 and lanes > pixels:
+            passes = dr.opaque(mi.UInt32, lanes // pixels)
+            rank = (lane % passes) * dr.opaque(mi.UInt32, pixels) + lane // passes
+        else:
+            rank = lane
+        out, bounces, shadows = stages.paths(stages.spawn(rank + dr.opaque(mi.UInt32, next_rank)))
+        stages.splat(out)
+        dr.eval(stages.block.tensor(), bounces, shadows)
+        return WaveResult(lanes=lanes, camera=lanes, bounce=int(dr.sum(bounces)[0]) - lanes,
+                          shadow=int(dr.sum(shadows)[0]), finished=lanes)
 
     def _spawn(self, stages, slots: mi.UInt32, next_rank: int, count: int) -> None:
         """Camera records for ranks next_rank.. into these free slots."""

@@ -24,7 +24,7 @@ from .film import coverage, pull_push
 from .planner import Planner, costs_of
 from .integrators.records import Records
 from .integrators.wave import (CameraSetup, WaveSettings, run_wave, spawn_camera_records,
-                               splat_paths)
+                               splat_paths, trace_paths)
 from .options import RenderOptions
 from .policies import resolve_policy
 from .pool import Pool
@@ -45,6 +45,9 @@ class WaveStages:
 
     def bounce(self, records: Records):
         return run_wave(self.scene, records, self.settings)
+
+    def paths(self, records: Records):
+        return trace_paths(self.scene, records, self.settings)
 
     def splat(self, records: Records) -> None:
         splat_paths(self.block, records)
@@ -114,7 +117,8 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
     report = Report(budget=budget, width=width, height=height, spp=spp,
                     samples_planned=total, policy=getattr(policy, "name", type(policy).__name__),
                     shadows=options.shadows)
-    planner = Planner(id(scene), options.shadows, capacity, largest_wave, deadline)
+    planner = Planner(id(scene), options.shadows, capacity, largest_wave, deadline,
+                      whole_paths=getattr(policy, "whole_paths", False))
 
     stages = WaveStages(scene, camera, policy, block, settings)
 
@@ -131,7 +135,9 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
                 break
             kind = plan.kind
             t0 = time.perf_counter()
-            if kind == "in_place":
+            if kind == "paths":
+                result = pool.trace_whole_paths(stages, plan.lanes, next_rank, width * height)
+            elif kind == "in_place":
                 result = pool.advance_all(stages, plan.births, next_rank)
             else:
                 slots, n_existing = _select(pool, policy, plan.lanes, plan.births, next_rank)
