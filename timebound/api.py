@@ -51,7 +51,8 @@ def save_image(image: np.ndarray, path) -> None:
 
 
 def load(scene) -> mi.Scene:
-    """An ``mi.Scene`` from a Mitsuba XML file, a scene dict, or a scene."""
+    """An ``mi.Scene`` from a Mitsuba XML file, another renderer's scene file
+    (``.nff``; see :mod:`timebound.scenes`), a scene dict, or a scene."""
     if isinstance(scene, mi.Scene):
         return scene
     if isinstance(scene, dict):
@@ -62,7 +63,15 @@ def load(scene) -> mi.Scene:
             raise FileNotFoundError(f"{path}: no such scene file")
         if path.suffix.lower() == ".xml":
             return _unwrap_option_errors(mi.load_file, str(path))
-        raise ValueError(f"{path}: unsupported scene format {path.suffix!r} (expected .xml)")
+        from .scenes import READERS, to_dict
+        if path.suffix.lower() in READERS:
+            scene = to_dict(path)
+            # Files of other renderers name no integrator: Mitsuba's path
+            # renders them with mi.render, timebound.render uses its own.
+            scene.setdefault("integrator", {"type": "path"})
+            return mi.load_dict(scene)
+        raise ValueError(f"{path}: unsupported scene format {path.suffix!r} (expected .xml "
+                         f"or {', '.join(sorted(READERS))})")
     raise TypeError(f"expected an mi.Scene, a scene dict or a file path, got "
                     f"{type(scene).__name__}")
 

@@ -14,6 +14,8 @@ Studies:
 * ``error``: run time against error: scenes x budgets x methods x seeds, each
   image measured against a converged ``path`` reference; a CSV, a table of
   medians and plots of error against time.
+* ``selection``: the cost of choosing the highest-priority half of a pool of
+  1M records (the ``weight`` policy), against the wave it feeds.
 * ``deadline``: renders under budgets from 20 ms to 2 s with warm kernels, on
   an idle machine and with a second process busy on one core: overshoot and
   the share of the budget used.
@@ -321,6 +323,44 @@ def _error_plots(rows) -> None:
         plt.close(fig)
 
 
+def selection(rounds: int, reps: int, progress=print, capacity: int = 1 << 20) -> str:
+    """Time the priority selection of a wave on a full pool of 1M records."""
+    import drjit as dr
+    import mitsuba as mi
+    import timebound
+    from timebound import scheduler
+    from timebound.policies import WeightPolicy
+    from timebound.pool import Pool
+
+    progress("selection: 1M records, weight policy")
+    scene = timebound.load(ROOT / "scenes" / "cornell-box.xml")
+    # A pool filled by real waves: render with this capacity and keep it.
+    timebound.render(scene, spp=64, policy="weight", pool_capacity=capacity, budget=0.5)
+    pool = Pool.acquire(capacity)
+    rng = np.random.default_rng(1)
+    pool.records.alive = mi.Bool(np.ones(capacity, bool))
+    pool.records.beta = mi.Color3f(mi.Float(rng.random(capacity, np.float32)), 0.0, 0.0)
+    pool.n_alive = capacity
+    dr.eval(pool.records)
+    policy = WeightPolicy()
+    policy.prepare(256, 256, 64, 0)
+    times = []
+    for _ in range(max(5, rounds * reps)):
+        t0 = time.perf_counter()
+        scheduler._select(pool, policy, capacity // 2, 0, 0)
+        times.append(time.perf_counter() - t0)
+    pool.release()
+    waves = timebound.render(scene, spp=64, policy="weight", pool_capacity=capacity).report
+    full = [t for n, t in zip(waves.wave_sizes, waves.wave_times) if n == capacity]
+    sel, wave = float(np.median(times)), float(np.median(full))
+    return ("| what | median (ms) |\n|---|---|\n"
+            f"| select the top 512K of 1M live records (priority kernel, readback, "
+            f"numpy argpartition) | {sel * 1e3:.1f} |\n"
+            f"| one in-place wave of 1M records on the Cornell box | {wave * 1e3:.1f} |\n"
+            f"| selection / wave of the 512K records it selects (about half the wave) | "
+            f"{sel / (wave / 2):.1%} |")
+
+
 def worker(args) -> None:
     """One method in its own process: warm up, then time ``reps`` renders."""
     import drjit as dr
@@ -417,7 +457,8 @@ def write_section(name: str, body: str, command: str) -> None:
     BENCHMARKS_MD.write_text(text)
 
 
-STUDIES = {"equal-spp": equal_spp, "profile": profile, "deadline": deadline, "error": error}
+STUDIES = {"equal-spp": equal_spp, "profile": profile, "selection": selection,
+           "deadline": deadline, "error": error}
 
 
 def main(argv=None) -> int:
