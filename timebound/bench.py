@@ -334,12 +334,11 @@ def selection(rounds: int, reps: int, progress=print, capacity: int = 1 << 20) -
 
     progress("selection: 1M records, weight policy")
     scene = timebound.load(ROOT / "scenes" / "cornell-box.xml")
-    # A pool filled by real waves: render with this capacity and keep it.
-    timebound.render(scene, spp=64, policy="weight", pool_capacity=capacity, budget=0.5)
-    pool = Pool.acquire(capacity)
-    rng = np.random.default_rng(1)
-    pool.records.alive = mi.Bool(np.ones(capacity, bool))
-    pool.records.beta = mi.Color3f(mi.Float(rng.random(capacity, np.float32)), 0.0, 0.0)
+    # A full pool of its own (not the renders' spare one), random weights.
+    pool = Pool(capacity)
+    weights = np.random.default_rng(1).random(capacity, np.float32)
+    pool.records.alive = dr.full(mi.Bool, True, capacity)
+    pool.records.beta = mi.Color3f(mi.Float(weights), mi.Float(weights), mi.Float(weights))
     pool.n_alive = capacity
     dr.eval(pool.records)
     policy = WeightPolicy()
@@ -349,7 +348,8 @@ def selection(rounds: int, reps: int, progress=print, capacity: int = 1 << 20) -
         t0 = time.perf_counter()
         scheduler._select(pool, policy, capacity // 2, 0, 0)
         times.append(time.perf_counter() - t0)
-    pool.release()
+    del pool
+    timebound.render(scene, spp=16, policy="weight", pool_capacity=capacity)
     waves = timebound.render(scene, spp=64, policy="weight", pool_capacity=capacity).report
     full = [t for n, t in zip(waves.wave_sizes, waves.wave_times) if n == capacity]
     sel, wave = float(np.median(times)), float(np.median(full))

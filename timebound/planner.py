@@ -64,10 +64,11 @@ class WavePlan:
 
 class Planner:
     def __init__(self, scene_key, shadows: str, capacity: int, largest_wave: int,
-                 deadline: float, whole_paths: bool = False):
+                 deadline: float, whole_paths: bool = False, pixels: int = 1):
         self.key, self.capacity, self.largest_wave = scene_key, capacity, largest_wave
         self.has_deadline = deadline != math.inf
         self.whole_paths = whole_paths
+        self.pixels = pixels
         self.paths = cost(scene_key, "paths")
         self.in_place = cost(scene_key, "in_place")
         self.subset = cost(scene_key, "subset")
@@ -96,11 +97,13 @@ class Planner:
             + 2.0 * math.sqrt(waves) * self.subset.spread
 
     def plan(self, n_alive: int, n_camera: int, time_left: float,
-             remaining: int | None = None) -> WavePlan:
+             remaining: int | None = None, next_rank: int = 0) -> WavePlan:
         """The next wave, for ``n_alive`` paths in flight, ``n_camera`` camera
-        samples that could start now (of ``remaining`` not yet started)."""
+        samples that could start now (of ``remaining`` not yet started, the
+        next of rank ``next_rank``)."""
         if self.whole_paths:
-            return self._plan_paths(remaining if remaining is not None else n_camera, time_left)
+            return self._plan_paths(remaining if remaining is not None else n_camera, time_left,
+                                    next_rank)
         if not self.has_deadline:
             if self._in_place_possible(n_alive + n_camera):
                 return WavePlan("in_place", self.capacity, n_camera)
@@ -134,9 +137,12 @@ class Planner:
             return WavePlan("subset", 0, 0)
         return WavePlan("subset", lanes, n_camera)
 
-    def _plan_paths(self, remaining: int, time_left: float) -> WavePlan:
+    def _plan_paths(self, remaining: int, time_left: float, next_rank: int) -> WavePlan:
         """A wave of whole paths: as many camera samples as fit, with time
-        left to develop; nothing stays in flight, so nothing to drain."""
+        left to develop; nothing stays in flight, so nothing to drain. A wave
+        of more than a pass ends on a pass boundary, so that the waves after
+        it cover whole passes, which the pool traces pixel by pixel (about a
+        third faster than samples of scattered pixels)."""
         lanes = min(remaining, self.largest_wave)
         if self.has_deadline:
             m = self.paths
@@ -146,6 +152,9 @@ class Planner:
                 lanes = min(lanes, PROBE_WAVE << (2 * m.samples))
             if lanes < MIN_WAVE and not (lanes == remaining and lanes >= 2):
                 return WavePlan("paths", 0, 0)
+        end = next_rank + lanes
+        if lanes < remaining and lanes > self.pixels and end % self.pixels:
+            lanes -= end % self.pixels
         return WavePlan("paths", lanes, lanes)
 
     def _in_place_cost(self) -> float:

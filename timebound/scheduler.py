@@ -118,7 +118,7 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
                     samples_planned=total, policy=getattr(policy, "name", type(policy).__name__),
                     shadows=options.shadows)
     planner = Planner(id(scene), options.shadows, capacity, largest_wave, deadline,
-                      whole_paths=getattr(policy, "whole_paths", False))
+                      whole_paths=getattr(policy, "whole_paths", False), pixels=width * height)
 
     stages = WaveStages(scene, camera, policy, block, settings)
 
@@ -130,7 +130,7 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
             if pool.n_alive + n_camera == 0:
                 break
             plan = planner.plan(pool.n_alive, n_camera, deadline - time.perf_counter(),
-                                remaining=total - next_rank)
+                                remaining=total - next_rank, next_rank=next_rank)
             if plan.lanes == 0:
                 break
             kind = plan.kind
@@ -194,18 +194,24 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
 
 def _select(pool: Pool, policy, lanes: int, n_camera: int, next_rank: int):
     """Slots for a wave of ``lanes`` lanes: live records first, then free
-    slots for camera samples; by the policy's priority when not all fit."""
+    slots for camera samples; by the policy's priority when not all fit.
+    Returns (slots, number of them holding live records)."""
     alive = pool.alive_mask()
-    live_slots = np.flatnonzero(alive)
-    free_slots = np.flatnonzero(~alive)[:n_camera]
-    if lanes < len(live_slots) + n_camera:
-        keys_live = policy.priority(pool.records).numpy()[live_slots]
-        keys_cam = np.asarray(policy.camera_priority(
+    if lanes >= pool.n_alive + n_camera:
+        return (np.concatenate([np.flatnonzero(alive), np.flatnonzero(~alive)[:n_camera]]),
+                pool.n_alive)
+    # One key per slot (free ones lowest), then the keys of unborn camera samples.
+    rec = pool.records
+    keys = dr.select(rec.alive, mi.Float(policy.priority(rec)), -dr.inf).numpy()
+    if n_camera:
+        cam = np.asarray(policy.camera_priority(
             np.arange(next_rank, next_rank + n_camera, dtype=np.int64)))
-        keys = np.concatenate([keys_live.astype(np.float64), keys_cam.astype(np.float64)])
-        top = np.argpartition(-keys, lanes - 1)[:lanes]
-        live_slots = live_slots[np.sort(top[top < len(live_slots)])]
-        free_slots = free_slots[:lanes - len(live_slots)]
+        keys = np.concatenate([keys.astype(cam.dtype), cam])
+    top = np.argpartition(keys, len(keys) - lanes)[len(keys) - lanes:]
+    chosen = np.zeros(pool.capacity, bool)
+    chosen[top[top < pool.capacity]] = True  # slot order, for coherent gathers
+    live_slots = np.flatnonzero(chosen & alive)
+    free_slots = np.flatnonzero(~alive)[:lanes - len(live_slots)]
     return np.concatenate([live_slots, free_slots]), len(live_slots)
 
 
