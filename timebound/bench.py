@@ -128,16 +128,19 @@ def profile_worker(args) -> None:
     scene = timebound.load(ROOT / "scenes" / args.scene)
     stage_ms = {}
 
+    clock = [time.perf_counter()]
+
     def collect(name):
-        ms = sum(e.get("execution_time", 0.0) for e in dr.kernel_history())
-        stage_ms[name] = stage_ms.get(name, 0.0) + ms
+        now = time.perf_counter()
+        stage_ms[name] = stage_ms.get(name, 0.0) + (now - clock[0]) * 1e3
+        clock[0] = now
 
     def timed(name, fn):
         def wrapper(*a, **k):
             dr.sync_thread()
             collect("other")
             out = fn(*a, **k)
-            dr.eval(out)
+            dr.eval(out, a[0].block.tensor())  # a[0]: the stages; the splat writes the block
             dr.sync_thread()
             collect(name)
             return out
@@ -148,19 +151,18 @@ def profile_worker(args) -> None:
     for name in ("spawn", "bounce", "splat"):
         setattr(Profiled, name, timed(name, getattr(scheduler.WaveStages, name)))
     scheduler.WaveStages = Profiled
-    dr.set_flag(dr.JitFlag.KernelHistory, True)
     timebound.render(scene, spp=args.spp, max_depth=args.max_depth, policy="weight")
-    dr.kernel_history()
     stage_ms.clear()
-    t0 = time.perf_counter()
+    t0 = clock[0] = time.perf_counter()
     timebound.render(scene, spp=args.spp, max_depth=args.max_depth, policy="weight")
-    wall = time.perf_counter() - t0
     collect("other")
-    dr.set_flag(dr.JitFlag.KernelHistory, False)
+    wall = time.perf_counter() - t0
+    stages = dict(stage_ms)
+    scheduler.WaveStages = Profiled.__mro__[1]  # the paths renders below run unwrapped
     timebound.render(scene, spp=args.spp, max_depth=args.max_depth)
     t0 = time.perf_counter()
     timebound.render(scene, spp=args.spp, max_depth=args.max_depth)
-    result = {"timebound_wall_s": wall, "stages_ms": stage_ms,
+    result = {"timebound_wall_s": wall, "stages_ms": stages,
               "paths_wall_s": time.perf_counter() - t0}
     integrator = mi.load_dict({"type": "path", "max_depth": args.max_depth})
     for mode, record in (("path megakernel", True), ("path wavefront", False)):
@@ -189,15 +191,15 @@ def profile(rounds: int, reps: int, scene: str = "cornell-box.xml", spp: int = 6
             ("bounce (intersect, emission, light sampling, shadow tests, BSDF, RR)",
              stages.get("bounce", 0.0)),
             ("splat of finished paths (ImageBlock.put)", stages.get("splat", 0.0)),
-            ("the rest: scatter of new records, gather/scatter of subset waves, compress, "
-             "counts, develop", stages.get("other", 0.0))]
+            ("the rest: Python, scatter of new records, gather/scatter of subset waves, "
+             "compress, counts, develop", stages.get("other", 0.0))]
     total = sum(ms for _, ms in rows)
     lines = [f"Scene `{scene}`, {spp} spp, `max_depth` {max_depth}, policy `weight` (one "
-             "bounce per wave, the stages below). Kernel "
-             "execution time per stage of one complete render, from Dr.Jit's kernel history "
-             "(each stage evaluated and synchronised on its own, which splits a few fused "
-             "kernels); Mitsuba's `path` in the same process, median of 3.", "",
-             "| stage | kernel time (ms) | share |", "|---|---|---|"]
+             "bounce per wave, the stages below). Wall time per stage of one complete "
+             "render, each stage evaluated and synchronised on its own (which splits a "
+             "few fused kernels, so the total exceeds a normal render's); Mitsuba's "
+             "`path` in the same process, median of 3.", "",
+             "| stage | wall time (ms) | share |", "|---|---|---|"]
     lines += [f"| {name} | {ms:.0f} | {ms / total:.0%} |" for name, ms in rows]
     lines += ["", "| render | wall time (s) |", "|---|---|",
               f"| timebound `weight`, stages synchronised one by one | "
