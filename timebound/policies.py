@@ -132,14 +132,45 @@ def scrambled_zorder(width: int, height: int, seed: int) -> np.ndarray:
     return order
 
 
+#: Ranks per block of the Z-order that are taken in pixel order (see below).
+COHERENT_BLOCK = 8192
+
+
+@functools.lru_cache(maxsize=8)
+def coherent_zorder(width: int, height: int, seed: int, block: int = COHERENT_BLOCK):
+    """The scrambled Z-order with each run of ``block`` ranks sorted by pixel
+    index. A wave of whole blocks covers exactly the pixels the Z-order would
+    (spread over the image), but its neighbouring lanes now hold nearby
+    pixels, whose rays traverse the same nodes and splat into the same
+    memory: incoherent lanes cost about a third more."""
+    order = scrambled_zorder(width, height, seed).copy()
+    for start in range(0, len(order), block):
+        order[start:start + block].sort()
+    order.flags.writeable = False
+    return order
+
+
 class ZOrderPolicy(Policy):
     """Pass-major in a scrambled, bit-reversed Z-order: every pass covers the
-    image evenly, so any stopping point leaves an even spread of samples."""
+    image evenly, so any stopping point leaves an even spread of samples.
+    The first pass takes pixels in that order exactly (any prefix of it is
+    spread over the image, which matters most when the deadline cuts it);
+    later passes take each block of it in pixel order, for coherent lanes."""
 
     name = "zorder"
 
     def pixel_order(self):
         return scrambled_zorder(self.width, self.height, self.seed)
+
+    def prepare(self, width, height, spp, seed):
+        super().prepare(width, height, spp, seed)
+        self._coherent = dr.copy(mi.UInt32(coherent_zorder(width, height, seed)))
+
+    def camera_sample(self, rank):
+        index, sample = rank % self._pixels, rank // self._pixels
+        first = dr.gather(mi.UInt32, self._order, index)
+        later = dr.gather(mi.UInt32, self._coherent, index)
+        return dr.select(sample == 0, first, later), sample
 
 
 class WeightPolicy(ZOrderPolicy):
