@@ -245,6 +245,12 @@ def trace_paths(scene: mi.Scene, rec: Records, settings: WaveSettings):
                              hide_emitters=settings.hide_emitters, deferred=False)
     n = dr.width(rec.alive)
     bounces, shadows = dr.zeros(mi.UInt32, n), dr.zeros(mi.UInt32, n)
+    # A loop variable that enters as a literal is presumed to stay one; in a
+    # scene that cannot light a path (no emitter, no shape) the radiance does,
+    # until Dr.Jit re-records the loop and finds it does not. Entering it as
+    # an array in memory avoids that.
+    rec.L = mi.Color3f(rec.L)
+    dr.make_opaque(rec.L)
 
     def body(rec, bounces, shadows):
         bounces += mi.UInt32(rec.alive)

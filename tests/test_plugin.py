@@ -112,3 +112,30 @@ def test_rgba_film_keeps_alpha():
     assert tuple(result.tensor.shape) == (12, 16, 4)
     alpha = np.array(result.tensor)[..., 3]
     assert np.all((alpha >= 0) & (alpha <= 1 + 1e-6))
+
+
+def _camera_scene(**objects) -> dict:
+    scene = {"type": "scene", "sensor": {
+        "type": "perspective",
+        "to_world": mi.ScalarTransform4f().look_at(origin=[0, 0, 5], target=[0, 0, 0], up=[0, 1, 0]),
+        "film": {"type": "hdrfilm", "width": 8, "height": 8}}}
+    scene.update(objects)
+    return scene
+
+
+@pytest.mark.parametrize("policy", ["paths", "weight"])
+@pytest.mark.parametrize("objects,lit", [
+    ({}, False),                                                   # nothing at all
+    ({"ball": {"type": "sphere"}}, False),                         # no emitter
+    ({"lamp": {"type": "point", "position": [0, 0, 3]}}, False),   # nothing to light
+    ({"sky": {"type": "constant"}}, True),                         # only the sky
+])
+def test_degenerate_scenes_render_what_they_hold(policy, objects, lit):
+    result = timebound.render(_camera_scene(**objects), spp=2, policy=policy)
+    assert result.report.completed and np.isfinite(result.image).all()
+    assert (result.image.max() > 0) == lit
+
+
+def test_an_spp_beyond_32_bit_sample_numbers_is_refused():
+    with pytest.raises(ValueError, match="spp: at most"):
+        timebound.render(_camera_scene(), spp=10 ** 9)

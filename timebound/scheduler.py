@@ -105,6 +105,10 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
     width, height = (int(v) for v in film.crop_size())
     spp = options.spp or sensor.sampler().sample_count()
     total = width * height * spp
+    if total >= 1 << 32:
+        raise ValueError(f"spp: at most {((1 << 32) - 1) // (width * height)} samples per "
+                         f"pixel for a {width}x{height} image (camera samples are numbered "
+                         f"with 32 bits), got {spp}")
     policy = resolve_policy(options.policy)
     policy.prepare(width, height, spp, options.seed)
     camera = CameraSetup(sensor, options.seed)
