@@ -38,7 +38,7 @@ _costs: dict[tuple, LinearCost] = {}
 
 
 def cost(scene_key, kind: str) -> LinearCost:
-    prior = (default_develop_cost if kind.startswith("finish") else
+    prior = (default_develop_cost if kind.startswith("finish") or kind == "fill" else
              default_path_cost if kind == "paths" else default_wave_cost)
     return _costs.setdefault((scene_key, kind), prior())
 
@@ -70,10 +70,16 @@ class Planner:
         self.whole_paths = whole_paths
         self.pixels = pixels
         self.paths = cost(scene_key, "paths")
+        self.fill = cost(scene_key, "fill")
         self.in_place = cost(scene_key, "in_place")
         self.subset = cost(scene_key, "subset")
         self.finish = cost(scene_key, "finish-" + shadows)
         self.survival = _survival.get(scene_key, 0.7)
+
+    def fill_reserve(self, traced: int) -> float:
+        """Time to fill untraced pixels at develop, while the ``traced``
+        camera samples may not yet cover the image (one per pixel)."""
+        return self.fill.upper(self.pixels) if traced < self.pixels else 0.0
 
     def cost(self, kind: str) -> LinearCost:
         return cost(self.key, kind)
@@ -108,7 +114,7 @@ class Planner:
             if self._in_place_possible(n_alive + n_camera):
                 return WavePlan("in_place", self.capacity, n_camera)
             return WavePlan("subset", min(n_alive + n_camera, self.largest_wave), n_camera)
-        reserve = self.finish.upper(MIN_WAVE)
+        reserve = self.finish.upper(MIN_WAVE) + self.fill_reserve(next_rank)
         if self.subset.samples >= 3:
             n_camera = self._births_that_fit(n_alive, n_camera, time_left - reserve)
         candidates = n_alive + n_camera
@@ -122,7 +128,8 @@ class Planner:
         # A subset wave of l lanes leaves at most n_alive + l paths to finish:
         # subset(l) + finish(n_alive + l) <= time_left.
         sub, fin = self.subset, self.finish
-        room = time_left - fin.upper(n_alive) - 2.0 * sub.spread
+        room = (time_left - fin.upper(n_alive) - self.fill_reserve(next_rank)
+                - 2.0 * sub.spread)
         per_lane = 1.05 * (sub.per_lane + fin.per_lane)
         lanes = int(max(0.0, room / 1.05 - sub.fixed) / per_lane) if per_lane > 0 else 0
         shrink = int(SHRINK * time_left / max(sub.per_lane, 1e-12))
@@ -146,7 +153,8 @@ class Planner:
         lanes = min(remaining, self.largest_wave)
         if self.has_deadline:
             m = self.paths
-            lanes = min(lanes, m.lanes_within(time_left - self.finish.upper(0)),
+            reserve = self.finish.upper(0) + self.fill_reserve(next_rank)
+            lanes = min(lanes, m.lanes_within(time_left - reserve),
                         int(SHRINK * time_left / max(m.per_lane, 1e-12)))
             if m.samples < 3:
                 lanes = min(lanes, PROBE_WAVE << (2 * m.samples))

@@ -180,9 +180,11 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
         if pool.n_alive and settings.deferred:
             report.rays["shadow"] += pool.settle_shadows(scene, pool.pending_slots())
         report.shadows_pending = pool.pending_shadows()
-        tensor, covered = develop(film, block, pool)
+        tensor, covered, fill_time = develop(film, block, pool)
         report.pixel_coverage = float(covered.mean())
         report.develop_time = time.perf_counter() - t_finish
+        if fill_time:
+            planner.fill.update(width * height, fill_time)
         # Only a finish with paths in flight says what they cost; without,
         # develop is a small fixed cost that the model's fixed term covers.
         if not kernels.compiled_since_last() and report.paths_in_flight:
@@ -224,7 +226,7 @@ def _snapshot(scene, film, block, pool, settings) -> np.ndarray:
     tracing them early is as unbiased as tracing them with the next bounce)."""
     if pool.n_alive and settings.deferred:
         pool.settle_shadows(scene, pool.pending_slots())
-    tensor, _ = develop(film, block, pool)
+    tensor = develop(film, block, pool)[0]
     return np.array(tensor, dtype=np.float32)[..., :3]
 
 
@@ -243,11 +245,14 @@ def develop(film: mi.Film, block: mi.ImageBlock, pool: Pool):
     tensor = film.develop()
     weights = np.array(film.bitmap(raw=True), copy=False)[..., -1]
     covered = coverage(weights)
+    fill_time = 0.0
     if covered.any() and not covered.all():
+        t0 = time.perf_counter()
         tensor = mi.TensorXf(pull_push(np.array(tensor), weights))
+        fill_time = time.perf_counter() - t0
     dr.eval(tensor)
     dr.sync_thread()
-    return tensor, covered
+    return tensor, covered, fill_time
 
 
 class _KernelLog:
