@@ -22,6 +22,7 @@ splatted over the lanes that ended. The bounce, per lane, in order:
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import drjit as dr
@@ -38,6 +39,10 @@ class WaveSettings:
     rr_depth: int = 5
     hide_emitters: bool = False
     deferred: bool = True
+    #: Switches a scene analysis may turn off (timebound.analysis): whether a
+    #: ray can hit an emitter, and whether sampling an emitter can ever help.
+    hit_emitters: bool = True
+    sample_emitters: bool = True
 
 
 def mis_weight(pdf_a, pdf_b):
@@ -136,7 +141,7 @@ def run_wave(scene: mi.Scene, rec: Records, settings: WaveSettings):
     s_c = rec.s_c
 
     # ---- 1. Deferred shadow ray of the previous vertex --------------------
-    if settings.deferred:
+    if settings.deferred and settings.sample_emitters:
         s_ray = mi.Ray3f(rec.s_o, rec.s_d, rec.s_tmax, 0.0, mi.Color0f())
         blocked = scene.ray_test(s_ray, pending)
         L[blocked] = L - s_c
@@ -152,35 +157,40 @@ def run_wave(scene: mi.Scene, rec: Records, settings: WaveSettings):
         skip = mi.Bool(False)
     shade = alive & ~skip
 
-    prev_si = dr.zeros(mi.Interaction3f)
-    prev_si.p = prev_p
-    ds = mi.DirectionSample3f(scene, si, prev_si)
-    em_pdf = scene.pdf_emitter_direction(prev_si, ds, shade & ~prev_delta)
-    em_pdf = dr.select(prev_delta, 0.0, em_pdf)
-    emitted = ds.emitter.eval(si, shade & (prev_pdf > 0))
-    L[shade] = dr.fma(beta, emitted * mis_weight(prev_pdf, em_pdf), L)
+    if settings.hit_emitters:
+        prev_si = dr.zeros(mi.Interaction3f)
+        prev_si.p = prev_p
+        ds = mi.DirectionSample3f(scene, si, prev_si)
+        em_pdf = scene.pdf_emitter_direction(prev_si, ds, shade & ~prev_delta)
+        em_pdf = dr.select(prev_delta, 0.0, em_pdf)
+        emitted = ds.emitter.eval(si, shade & (prev_pdf > 0))
+        L[shade] = dr.fma(beta, emitted * mis_weight(prev_pdf, em_pdf), L)
 
     active_next = shade & (depth + 1 < max_depth) & si.is_valid()
-    hit_emitter_last = shade & ~active_next & (si.emitter(scene) != None)  # noqa: E711
-    if not settings.hide_emitters:
-        valid |= hit_emitter_last
+    if settings.hit_emitters and not settings.hide_emitters:
+        valid |= shade & ~active_next & (si.emitter(scene) != None)  # noqa: E711
 
     # ---- Emitter sampling -------------------------------------------------
     ctx = mi.BSDFContext()
     bsdf = si.bsdf(ray)
-    active_em = active_next & mi.has_flag(bsdf.flags(), mi.BSDFFlags.Smooth)
-    em_sample = mi.Point2f(rng.next_float32(), rng.next_float32())
-    ds_em, em_weight = scene.sample_emitter_direction(si, em_sample, False, active_em)
-    active_em &= ds_em.pdf != 0.0
-    wo = si.to_local(ds_em.d)
+    em_sample = mi.Point2f(rng.next_float32(), rng.next_float32())  # drawn either way
+    if settings.sample_emitters:
+        active_em = active_next & mi.has_flag(bsdf.flags(), mi.BSDFFlags.Smooth)
+        ds_em, em_weight = scene.sample_emitter_direction(si, em_sample, False, active_em)
+        active_em &= ds_em.pdf != 0.0
+        wo = si.to_local(ds_em.d)
+    else:
+        active_em = mi.Bool(False)
+        wo = mi.Vector3f(0, 0, 1)
 
     sample_1 = rng.next_float32()
     sample_2 = mi.Point2f(rng.next_float32(), rng.next_float32())
     bsdf_val, bsdf_pdf, bs, bsdf_weight = bsdf.eval_pdf_sample(
         ctx, si, wo, sample_1, sample_2, active_next)
-    mis_em = dr.select(ds_em.delta, 1.0, mis_weight(ds_em.pdf, bsdf_pdf))
-    c = dr.select(active_em, beta * bsdf_val * em_weight * mis_em, 0.0)
-    shadow_ray = si.spawn_ray_to(ds_em.p)
+    if settings.sample_emitters:
+        mis_em = dr.select(ds_em.delta, 1.0, mis_weight(ds_em.pdf, bsdf_pdf))
+        c = dr.select(active_em, beta * bsdf_val * em_weight * mis_em, 0.0)
+        shadow_ray = si.spawn_ray_to(ds_em.p)
 
     # ---- 3. BSDF sampling, Russian roulette -------------------------------
     next_ray = si.spawn_ray(si.to_world(bs.wo))
@@ -196,11 +206,15 @@ def run_wave(scene: mi.Scene, rec: Records, settings: WaveSettings):
     continues = active_next & (~rr_active | rr_continue) & (throughput_max != 0.0)
 
     # ---- 2b/4. Shadow ray now or later ------------------------------------
-    test_now = active_em & (~continues if settings.deferred else mi.Bool(True))
-    occluded = scene.ray_test(shadow_ray, test_now)
-    L[active_em & ~occluded] = L + c
-    shadows += mi.UInt32(test_now)
-    new_pending = active_em & ~test_now
+    if settings.sample_emitters:
+        test_now = active_em & (~continues if settings.deferred else mi.Bool(True))
+        occluded = scene.ray_test(shadow_ray, test_now)
+        L[active_em & ~occluded] = L + c
+        shadows += mi.UInt32(test_now)
+        new_pending = active_em & ~test_now
+    else:
+        # Nothing is ever pending: the shadow fields pass through untouched.
+        shadow_ray, c, new_pending = mi.Ray3f(rec.s_o, rec.s_d, rec.s_tmax), rec.s_c, pending
 
     finished = alive & ~(continues | skip)
 
@@ -241,8 +255,7 @@ def trace_paths(scene: mi.Scene, rec: Records, settings: WaveSettings):
     :func:`run_wave` inside a symbolic loop, shadow rays tested at once
     (inside one kernel there is no later wave to defer them to). Returns the
     final records and, per lane, the bounce and shadow rays traced."""
-    immediate = WaveSettings(max_depth=settings.max_depth, rr_depth=settings.rr_depth,
-                             hide_emitters=settings.hide_emitters, deferred=False)
+    immediate = dataclasses.replace(settings, deferred=False)
     n = dr.width(rec.alive)
     bounces, shadows = dr.zeros(mi.UInt32, n), dr.zeros(mi.UInt32, n)
     # A loop variable that enters as a literal is presumed to stay one; in a

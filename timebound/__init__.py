@@ -35,11 +35,13 @@ else:
                       f" the current variant is {mi.variant()!r}. Call mi.set_variant('llvm_ad_rgb')"
                       f" before importing timebound.")
 
+from .analysis import SceneNeeds, analyze  # noqa: E402
 from .api import Result, load, render, save_image, warmup  # noqa: E402
 from .options import RenderOptions  # noqa: E402
 from .policies import BUILTIN_POLICIES, Policy  # noqa: E402
 from .report import Report  # noqa: E402
 
-__all__ = ["render", "load", "warmup", "Result", "Report", "RenderOptions", "Policy",
+__all__ = ["render", "load", "warmup", "analyze", "SceneNeeds", "Result", "Report",
+           "RenderOptions", "Policy",
            "BUILTIN_POLICIES", "save_image", "set_variant"]
 __version__ = "0.1.0"

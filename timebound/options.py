@@ -21,7 +21,8 @@ class RenderOptions:
     ``max_depth``, ``rr_depth`` and ``hide_emitters`` mean what they mean for
     Mitsuba's ``path``. ``wave_size`` is a hint for the largest wave (``None``:
     the whole pool); ``pool_capacity`` bounds the number of ray records alive
-    at once, and with it the memory.
+    at once, and with it the memory. ``specialize``: let the analysis of the
+    scene turn off work it cannot use (exact; see :mod:`timebound.analysis`).
     """
 
     budget: float | None = None
@@ -34,6 +35,7 @@ class RenderOptions:
     policy: object = "paths"
     wave_size: int | None = None
     pool_capacity: int = DEFAULT_POOL_CAPACITY
+    specialize: bool = True
 
     def __post_init__(self):
         _check_budget(self.budget)
@@ -41,8 +43,9 @@ class RenderOptions:
         _check_int("seed", self.seed, minimum=0)
         _check_int("max_depth", self.max_depth, minimum=-1)
         _check_int("rr_depth", self.rr_depth, minimum=1)
-        if not isinstance(self.hide_emitters, bool):
-            raise ValueError(f"hide_emitters: expected true or false, got {self.hide_emitters!r}")
+        for name in ("hide_emitters", "specialize"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{name}: expected true or false, got {getattr(self, name)!r}")
         if self.shadows not in SHADOW_MODES:
             raise ValueError(f"shadows: expected one of {', '.join(SHADOW_MODES)}, "
                              f"got {self.shadows!r}")

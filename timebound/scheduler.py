@@ -20,6 +20,7 @@ import drjit as dr
 import mitsuba as mi
 import numpy as np
 
+from .analysis import analyze
 from .film import coverage, pull_push
 from .planner import Planner, costs_of
 from .integrators.records import Records
@@ -112,15 +113,18 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
     policy = resolve_policy(options.policy)
     policy.prepare(width, height, spp, options.seed)
     camera = CameraSetup(sensor, options.seed)
+    switches = analyze(scene).switches() if options.specialize else []
     settings = WaveSettings(max_depth=options.max_depth, rr_depth=options.rr_depth,
                             hide_emitters=options.hide_emitters,
-                            deferred=options.shadows == "deferred")
+                            deferred=options.shadows == "deferred",
+                            hit_emitters="no-emitter-hits" not in switches,
+                            sample_emitters="no-light-sampling" not in switches)
     capacity = options.pool_capacity
     largest_wave = min(options.wave_size or capacity, capacity)
     pool = Pool.acquire(capacity)
     report = Report(budget=budget, width=width, height=height, spp=spp,
                     samples_planned=total, policy=getattr(policy, "name", type(policy).__name__),
-                    shadows=options.shadows)
+                    shadows=options.shadows, specializations=switches)
     planner = Planner(id(scene), options.shadows, capacity, largest_wave, deadline,
                       whole_paths=getattr(policy, "whole_paths", False), pixels=width * height)
 

@@ -1,0 +1,56 @@
+"""Skipping what a scene does not need changes nothing in the image."""
+
+import numpy as np
+import pytest
+
+import mitsuba as mi
+import timebound
+
+from conftest import mirror_glass_scene, shipped
+
+
+def test_analysis_describes_the_scene():
+    needs = timebound.analyze(shipped("env-lit.xml", res_x=8, res_y=6))
+    assert needs.environment and needs.emitters_hittable
+    assert needs.emitters == {"environment": 1, "delta-direction": 1}
+    assert "smooth" in needs.lobes and needs.lights == 2 and needs.scale > 1
+    assert needs.switches() == [] and "environment: yes" in str(needs)
+    cornell = timebound.analyze(shipped("cornell-box.xml", res=8))
+    assert cornell.emitters == {"area": 1} and cornell.switches() == []
+
+
+def _mirrors_only(res=16) -> dict:
+    scene = mirror_glass_scene(res)
+    scene["floor"]["bsdf"] = {"type": "conductor"}
+    return scene
+
+
+@pytest.mark.parametrize("policy", ["paths", "weight"])
+@pytest.mark.parametrize("make,switches", [
+    (lambda: mi.load_dict(mirror_glass_scene()), ["no-emitter-hits"]),
+    (lambda: mi.load_dict(_mirrors_only()), ["no-emitter-hits", "no-light-sampling"]),
+])
+def test_each_switch_renders_the_same_image(make, switches, policy):
+    scene = make()
+    assert timebound.analyze(scene).switches() == switches
+    fast = timebound.render(scene, spp=8, seed=4, policy=policy)
+    slow = timebound.render(scene, spp=8, seed=4, policy=policy, specialize=False)
+    assert fast.report.specializations == switches and slow.report.specializations == []
+    assert np.abs(fast.image - slow.image).max() <= 1e-5 * max(1.0, float(slow.image.max()))
+    if "no-light-sampling" in switches:
+        assert fast.report.rays["shadow"] == 0 and slow.report.rays["shadow"] == 0
+    else:
+        assert fast.report.rays["shadow"] == slow.report.rays["shadow"] > 0
+
+
+def test_scenes_that_need_everything_get_no_switch():
+    result = timebound.render(shipped("cornell-box.xml", res=8), spp=1)
+    assert result.report.specializations == []
+
+
+def test_specialize_is_a_validated_property():
+    scene = mi.cornell_box()
+    scene["integrator"] = {"type": "timebound", "specialize": False}
+    assert timebound.load(scene).integrator().options.specialize is False
+    with pytest.raises(ValueError, match="specialize"):
+        timebound.render(shipped("cornell-box.xml", res=8), specialize="yes")
