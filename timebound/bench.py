@@ -14,6 +14,8 @@ Studies:
 * ``error``: run time against error: scenes x budgets x methods x seeds, each
   image measured against a converged ``path`` reference; a CSV, a table of
   medians and plots of error against time.
+* ``specialize``: complete renders with and without the scene analysis's
+  switches, on scenes where they apply.
 * ``selection``: the cost of choosing the highest-priority half of a pool of
   1M records (the ``weight`` policy), against the wave it feeds.
 * ``deadline``: renders under budgets from 20 ms to 2 s with warm kernels, on
@@ -448,6 +450,27 @@ def equal_spp(rounds: int, reps: int, scene: str = "cornell-box.xml", spp: int =
     return "\n".join(lines)
 
 
+SPECIALIZE_CASES = (("two-spheres.xml", "paths"), ("two-spheres.xml", "weight"))
+
+
+def specialize(rounds: int, reps: int, progress=print) -> str:
+    lines = ["Complete renders (32 spp, `max_depth` 8) with the switches the analysis "
+             "allows (`no-emitter-hits` here: point lights only) and with "
+             "`specialize=False`, each in its own process, alternating.", "",
+             "| scene | policy | median time, specialised (s) | general (s) | speed-up |",
+             "|---|---|---|---|---|"]
+    for scene, policy in SPECIALIZE_CASES:
+        times = {True: [], False: []}
+        for r in range(rounds):
+            for on in (True, False):
+                progress(f"specialize: {scene}, {policy}, round {r + 1}/{rounds}, {on}")
+                times[on] += _run_worker("timebound", {"policy": policy, "specialize": on},
+                                         scene, 32, 8, reps)["times"]
+        fast, slow = np.median(times[True]), np.median(times[False])
+        lines.append(f"| {scene} | {policy} | {fast:.3f} | {slow:.3f} | {slow / fast:.2f} |")
+    return "\n".join(lines)
+
+
 def write_section(name: str, body: str, command: str) -> None:
     """Replace the section ``name`` of BENCHMARKS.md (between markers)."""
     text = BENCHMARKS_MD.read_text() if BENCHMARKS_MD.exists() else "# Benchmarks\n"
@@ -459,7 +482,8 @@ def write_section(name: str, body: str, command: str) -> None:
     BENCHMARKS_MD.write_text(text)
 
 
-STUDIES = {"equal-spp": equal_spp, "profile": profile, "selection": selection,
+STUDIES = {"equal-spp": equal_spp, "profile": profile, "specialize": specialize,
+           "selection": selection,
            "deadline": deadline, "error": error}
 
 

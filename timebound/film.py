@@ -44,15 +44,18 @@ def pull_push(image: np.ndarray, weights: np.ndarray) -> np.ndarray:
     if covered.all() or not covered.any():
         return image
     # Each level holds colour times weight (weights clamped to 1), so that
-    # blending on the way up is one multiply-add.
-    levels = [(np.where(covered[..., None], image, 0).astype(np.float32),
-               covered.astype(np.float32))]
+    # blending on the way up is one multiply-add; at the finest level the
+    # blend keeps traced pixels exactly (weight 1, and their own colour).
+    weight0 = covered.astype(np.float32)
+    levels = [(np.asarray(image, np.float32) * weight0[..., None], weight0)]
     while min(levels[-1][1].shape) > 1 and not levels[-1][1].all():
         levels.append(_down(*levels[-1]))
     weighted, weight = levels[-1]
     color = weighted / np.maximum(weight, 1e-30)[..., None]
     for fine_weighted, fine_w in reversed(levels[:-1]):
         h, w = fine_w.shape
-        up = np.repeat(np.repeat(color, 2, axis=0)[:h], 2, axis=1)[:, :w]
+        hc, wc = color.shape[:2]
+        up = np.broadcast_to(color[:, None, :, None], (hc, 2, wc, 2, color.shape[2]))
+        up = up.reshape(2 * hc, 2 * wc, -1)[:h, :w]
         color = fine_weighted + up * (1 - fine_w)[..., None]
-    return np.where(covered[..., None], image, color).astype(image.dtype)
+    return color.astype(image.dtype, copy=False)
