@@ -31,6 +31,7 @@ from .policies import resolve_policy
 from .pool import Pool
 from .report import Report
 
+
 class WaveStages:
     """The three stages of a wave for one render: birth of camera records
     (in the policy's order), the bounce, and the splat of finished paths."""
@@ -157,12 +158,7 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
                 planner.cost(kind).update(result.lanes, seconds)
             planner.observe(result.camera + result.bounce, result.finished)
             next_rank += result.camera
-            report.waves += 1
-            report.wave_sizes.append(result.lanes)
-            report.wave_times.append(seconds)
-            report.rays["camera"] += result.camera
-            report.rays["bounce"] += result.bounce
-            report.rays["shadow"] += result.shadow
+            _record_wave(report, result, seconds)
             if pending_snapshots and time.perf_counter() - start >= pending_snapshots[0]:
                 t_snap = time.perf_counter()
                 at = t_snap - start
@@ -200,6 +196,15 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
     report.cost_model = costs_of(id(scene))
     report.elapsed = time.perf_counter() - start
     return RenderOutput(tensor=tensor, report=report, coverage=covered, timeline=snapshots)
+
+
+def _record_wave(report: Report, result, seconds: float) -> None:
+    report.waves += 1
+    report.wave_sizes.append(result.lanes)
+    report.wave_times.append(seconds)
+    report.rays["camera"] += result.camera
+    report.rays["bounce"] += result.bounce
+    report.rays["shadow"] += result.shadow
 
 
 def _select(pool: Pool, policy, lanes: int, n_camera: int, next_rank: int):
