@@ -127,9 +127,10 @@ def splat_paths(block: mi.ImageBlock, rec: Records, active=True) -> None:
 
 
 def run_wave(scene: mi.Scene, rec: Records, settings: WaveSettings):
-    """Advance every lane's path by one vertex. Returns the next records and,
-    per lane, the number of shadow rays traced and whether the path ended
-    (its radiance is then final, to be splatted)."""
+    """Advance every lane's path by one vertex. Returns the next records,
+    per-lane counts (shadow rays traced, paths ended for a non-finite
+    throughput, paths whose non-finite radiance was dropped) and whether the
+    path ended (its radiance is then final, to be splatted)."""
     max_depth = max_depth_u32(settings.max_depth)
     o, d, beta, L, eta, depth = rec.o, rec.d, mi.Color3f(rec.beta), mi.Color3f(rec.L), rec.eta, rec.depth
     pos, rank, prev_p, prev_pdf, prev_delta = rec.pos, rec.rank, rec.prev_p, rec.prev_pdf, rec.prev_delta
@@ -204,6 +205,10 @@ def run_wave(scene: mi.Scene, rec: Records, settings: WaveSettings):
     rr_continue = rng.next_float32() < rr_prob
     beta_next[rr_active] = beta_next * dr.rcp(rr_prob)
     continues = active_next & (~rr_active | rr_continue) & (throughput_max != 0.0)
+    # Guard: a throughput that is NaN or infinite (a degenerate BSDF sample)
+    # ends the path here rather than poisoning the film; counted.
+    broken = continues & ~dr.isfinite(throughput_max)
+    continues &= ~broken
 
     # ---- 2b/4. Shadow ray now or later ------------------------------------
     if settings.sample_emitters:
@@ -217,6 +222,10 @@ def run_wave(scene: mi.Scene, rec: Records, settings: WaveSettings):
         shadow_ray, c, new_pending = mi.Ray3f(rec.s_o, rec.s_d, rec.s_tmax), rec.s_c, pending
 
     finished = alive & ~(continues | skip)
+    # Guard: radiance that is NaN or infinite is dropped with its path; counted.
+    spoiled = alive & ~dr.isfinite(dr.max(L))
+    L[spoiled] = 0.0
+    counts = mi.Vector3u(shadows, mi.UInt32(broken), mi.UInt32(spoiled))
 
     # ---- Next records -------------------------------------------------------
     out = Records(
@@ -247,17 +256,18 @@ def run_wave(scene: mi.Scene, rec: Records, settings: WaveSettings):
         # so that a wave in place neither reads nor writes them.
         out.s_o, out.s_d, out.s_tmax, out.s_c = rec.s_o, rec.s_d, rec.s_tmax, rec.s_c
         out.s_pending = rec.s_pending
-    return out, shadows, finished
+    return out, counts, finished
 
 
 def trace_paths(scene: mi.Scene, rec: Records, settings: WaveSettings):
     """Trace every lane's path to its end in one kernel: the bounce of
     :func:`run_wave` inside a symbolic loop, shadow rays tested at once
     (inside one kernel there is no later wave to defer them to). Returns the
-    final records and, per lane, the bounce and shadow rays traced."""
+    final records and, per lane, the bounce rays traced and the counts of
+    :func:`run_wave` summed over the path."""
     immediate = dataclasses.replace(settings, deferred=False)
     n = dr.width(rec.alive)
-    bounces, shadows = dr.zeros(mi.UInt32, n), dr.zeros(mi.UInt32, n)
+    bounces, counts = dr.zeros(mi.UInt32, n), dr.zeros(mi.Vector3u, n)
     # A loop variable that enters as a literal is presumed to stay one; in a
     # scene that cannot light a path (no emitter, no shape) the radiance does,
     # until Dr.Jit re-records the loop and finds it does not. Entering it as
@@ -265,15 +275,15 @@ def trace_paths(scene: mi.Scene, rec: Records, settings: WaveSettings):
     rec.L = mi.Color3f(rec.L)
     dr.make_opaque(rec.L)
 
-    def body(rec, bounces, shadows):
+    def body(rec, bounces, counts):
         bounces += mi.UInt32(rec.alive)
-        rec, traced, _ = run_wave(scene, rec, immediate)
-        return rec, bounces, shadows + traced
+        rec, wave_counts, _ = run_wave(scene, rec, immediate)
+        return rec, bounces, counts + wave_counts
 
-    rec, bounces, shadows = dr.while_loop((rec, bounces, shadows),
-                                          lambda rec, b, s: rec.alive, body,
-                                          label="timebound.trace_paths")
-    return rec, bounces, shadows
+    rec, bounces, counts = dr.while_loop((rec, bounces, counts),
+                                         lambda rec, b, c: rec.alive, body,
+                                         label="timebound.trace_paths")
+    return rec, bounces, counts
 
 
 def run_shadow_wave(scene: mi.Scene, rec: Records):

@@ -33,6 +33,10 @@ class WaveResult:
     bounce: int
     shadow: int
     finished: int
+    #: Paths ended for a non-finite throughput, and paths whose non-finite
+    #: radiance was dropped (the kernels' guards).
+    broken: int = 0
+    spoiled: int = 0
 
 
 class Pool:
@@ -107,10 +111,10 @@ class Pool:
             slots = dr.gather(mi.UInt32, free, dr.arange(mi.UInt32, n_new))
             del free
             self._spawn(stages, slots, next_rank, n_new)
-        out, shadows, finished = stages.bounce(self.records)
-        dr.eval(out, shadows, finished)
+        out, counts, finished = stages.bounce(self.records)
+        dr.eval(out, counts, finished)
         self.records = out
-        return self._finish(stages, out, shadows, finished, lanes=self.capacity,
+        return self._finish(stages, out, counts, finished, lanes=self.capacity,
                             n_new=n_new, n_bounce=self.n_alive)
 
     def advance_slots(self, stages, slots: np.ndarray, n_existing: int,
@@ -122,13 +126,13 @@ class Pool:
         index = mi.UInt32(slots32)
         if lanes > n_existing:
             self._spawn(stages, mi.UInt32(slots32[n_existing:]), next_rank, lanes - n_existing)
-        out, shadows, finished = stages.bounce(dr.gather(Records, self.records, index))
-        dr.eval(out, shadows, finished)
+        out, counts, finished = stages.bounce(dr.gather(Records, self.records, index))
+        dr.eval(out, counts, finished)
         # The gathered records are gone by now: nothing else refers to the
         # pool's arrays, so the scatter writes in place instead of copying them.
         dr.scatter(self.records, out, index)
         dr.eval(self.records)
-        return self._finish(stages, out, shadows, finished, lanes=lanes,
+        return self._finish(stages, out, counts, finished, lanes=lanes,
                             n_new=lanes - n_existing, n_bounce=n_existing)
 
     def trace_whole_paths(self, stages, lanes: int, next_rank: int, pixels: int) -> WaveResult:
@@ -143,11 +147,12 @@ class Pool:
             rank = (lane % passes) * dr.opaque(mi.UInt32, pixels) + lane // passes
         else:
             rank = lane
-        out, bounces, shadows = stages.paths(stages.spawn(rank + dr.opaque(mi.UInt32, next_rank)))
+        out, bounces, counts = stages.paths(stages.spawn(rank + dr.opaque(mi.UInt32, next_rank)))
         stages.splat(out)
-        dr.eval(stages.block.tensor(), bounces, shadows)
+        dr.eval(stages.block.tensor(), bounces, counts)
+        shadow, broken, spoiled = _totals(counts)
         return WaveResult(lanes=lanes, camera=lanes, bounce=int(dr.sum(bounces)[0]) - lanes,
-                          shadow=int(dr.sum(shadows)[0]), finished=lanes)
+                          shadow=shadow, finished=lanes, broken=broken, spoiled=spoiled)
 
     def _spawn(self, stages, slots: mi.UInt32, next_rank: int, count: int) -> None:
         """Camera records for ranks next_rank.. into these free slots."""
@@ -155,13 +160,18 @@ class Pool:
         dr.scatter(self.records, stages.spawn(rank), slots)
         dr.eval(self.records)
 
-    def _finish(self, stages, out, shadows, finished, lanes, n_new, n_bounce) -> WaveResult:
+    def _finish(self, stages, out, counts, finished, lanes, n_new, n_bounce) -> WaveResult:
         """Splat the paths that ended (a kernel over those lanes only)."""
         done = dr.compress(finished)
         n_finished = dr.width(done)
         if n_finished:
             stages.splat(dr.gather(Records, out, done))
-        n_shadow = int(dr.sum(shadows)[0])
+        shadow, broken, spoiled = _totals(counts)
         self.n_alive = self.n_alive + n_new - n_finished
-        return WaveResult(lanes=lanes, camera=n_new, bounce=n_bounce,
-                          shadow=n_shadow, finished=n_finished)
+        return WaveResult(lanes=lanes, camera=n_new, bounce=n_bounce, shadow=shadow,
+                          finished=n_finished, broken=broken, spoiled=spoiled)
+
+
+def _totals(counts: mi.Vector3u) -> tuple[int, int, int]:
+    """Sums of the per-lane counts of a wave, in one reduction."""
+    return tuple(int(v) for v in dr.sum(counts, axis=1).numpy().ravel())

@@ -32,6 +32,9 @@ class Report:
     samples_planned: int = 0
     samples_traced: int = 0
     pixel_coverage: float = 0.0
+    #: Paths the kernels' guards stopped, by reason (never silently hidden).
+    dropped: dict = field(default_factory=lambda: {"non-finite throughput": 0,
+                                                   "non-finite radiance": 0})
     paths_in_flight: int = 0
     shadows_pending: int = 0
     width: int = 0

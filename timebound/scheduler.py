@@ -205,6 +205,8 @@ def _record_wave(report: Report, result, seconds: float) -> None:
     report.rays["camera"] += result.camera
     report.rays["bounce"] += result.bounce
     report.rays["shadow"] += result.shadow
+    report.dropped["non-finite throughput"] += result.broken
+    report.dropped["non-finite radiance"] += result.spoiled
 
 
 def _select(pool: Pool, policy, lanes: int, n_camera: int, next_rank: int):

@@ -148,3 +148,20 @@ def test_an_occluded_region_is_dark():
         under = image[24:, 8:24]      # the floor under the table, near the camera
         beyond = image[16:20]         # the floor in the light, beyond the table
         assert under.max() == 0 and beyond.mean() > 0, policy
+
+
+@pytest.mark.parametrize("policy", ["weight", "paths"])
+def test_nan_in_a_texture_is_dropped_and_counted(policy):
+    """A reflectance texture with NaN texels: the paths that meet them are
+    stopped by the kernels' guards and counted; the image stays finite."""
+    texels = np.full((8, 8, 3), 0.5, np.float32)
+    texels[::2, ::2] = np.nan
+    scene = mi.load_dict({
+        "type": "scene", "sensor": camera(), "light": {"type": "constant"},
+        "floor": floor(bsdf={"type": "diffuse", "reflectance": {
+            "type": "bitmap", "bitmap": mi.Bitmap(texels), "filter_type": "nearest",
+            "raw": True}})})
+    result = timebound.render(scene, spp=4, policy=policy)
+    dropped = result.report.dropped
+    assert np.isfinite(result.image).all() and result.image.max() > 0
+    assert dropped["non-finite throughput"] + dropped["non-finite radiance"] > 0
