@@ -29,3 +29,13 @@ def test_metrics_refuse_bad_input():
     bad[0, 0, 0] = np.nan
     with pytest.raises(ValueError, match="NaN"):
         metrics.relmse(bad, np.zeros((2, 2, 3)))
+
+
+def test_flip_orders_images_by_visible_error():
+    rng = np.random.default_rng(3)
+    ref = rng.random((32, 32, 3)).astype(np.float32)
+    slightly = ref + 0.01 * rng.random((32, 32, 3)).astype(np.float32)
+    badly = ref + 0.5 * rng.random((32, 32, 3)).astype(np.float32)
+    assert metrics.flip(ref, ref) == pytest.approx(0, abs=1e-6)
+    assert 0 < metrics.flip(slightly, ref) < metrics.flip(badly, ref) <= 1
+    assert 0 < metrics.flip(badly, ref, hdr=False) <= 1

@@ -214,7 +214,14 @@ def profile(rounds: int, reps: int, scene: str = "cornell-box.xml", spp: int = 6
     return "\n".join(lines)
 
 
-ERROR_SCENES = {"cornell-box.xml": {"res": "128"}, "two-spheres.xml": {}}
+SPD = ROOT.parent / "shared" / "scenes" / "spd"
+ERROR_SCENES = {"cornell-box.xml": {"res": "128"}, "two-spheres.xml": {}, "env-lit.xml": {}}
+if (SPD / "teapot.nff").exists():
+    ERROR_SCENES[str(SPD / "teapot.nff")] = {}
+
+
+def _scene_path(name: str) -> Path:
+    return Path(name) if os.path.isabs(name) else ROOT / "scenes" / name
 ERROR_BUDGETS = (0.02, 0.05, 0.1, 0.25, 0.5)
 ERROR_METHODS = ("paths", "weight", "scanline", "random", "mitsuba-progressive", "mitsuba-spp")
 DOCS = ROOT / "docs" / "bench"
@@ -223,15 +230,14 @@ DEFAULT_POLICY = "paths"
 
 def error_worker(args) -> None:
     """One method in its own process, over every scene, budget and seed."""
-    import mitsuba as mi
     import timebound
     from timebound import baselines, metrics
-    from timebound.reference import reference
+    from timebound.reference import load_scene_file, reference
 
     rows = []
     for name, params in ERROR_SCENES.items():
-        path = ROOT / "scenes" / name
-        scene = mi.load_file(str(path), **params)
+        path = _scene_path(name)
+        scene = load_scene_file(path, params)
         max_depth = timebound.api.scene_options(scene).get("max_depth", -1)
         ref, _ = reference(path, spp=args.ref_spp, max_depth=max_depth, params=params)
         if args.method.startswith("mitsuba"):
@@ -252,12 +258,13 @@ def error_worker(args) -> None:
         for budget in ERROR_BUDGETS:
             for seed in range(args.seeds):
                 image, elapsed, work = run(budget, seed)
-                rows.append({"scene": name, "method": args.method, "budget": budget,
+                rows.append({"scene": path.name, "method": args.method, "budget": budget,
                              "seed": seed, "elapsed": elapsed,
                              "overshoot": max(0.0, elapsed - budget),
                              "relmse": metrics.relmse(image, ref),
                              "rmse": metrics.rmse(image, ref),
-                             "psnr": metrics.psnr(image, ref), "work": work,
+                             "psnr": metrics.psnr(image, ref),
+                             "flip": metrics.flip(image, ref), "work": work,
                              "peak_rss_mib": resource.getrusage(
                                  resource.RUSAGE_SELF).ru_maxrss / 1024})
     print(json.dumps(rows))
@@ -282,7 +289,8 @@ def error(rounds: int, reps: int, progress=print, ref_spp: int = 512) -> str:
     def median(scene, method, budget, key):
         return float(np.median([r[key] for r in rows if (r["scene"], r["method"], r["budget"])
                                 == (scene, method, budget)]))
-    scenes = ", ".join(f"`{name}` {params or ''}" for name, params in ERROR_SCENES.items())
+    names = [Path(name).name for name in ERROR_SCENES]
+    scenes = ", ".join(f"`{Path(name).name}` {params or ''}" for name, params in ERROR_SCENES.items())
     lines = [f"Scenes {scenes}; "
              f"each method in its own process after its warm-up; {max(1, reps)} seeds; "
              f"reference: Mitsuba `path`, {ref_spp} spp. Median relMSE (lower is better) "
@@ -290,12 +298,19 @@ def error(rounds: int, reps: int, progress=print, ref_spp: int = 512) -> str:
              f"All rows: `docs/bench/error.csv`; plots: `docs/bench/error-*.png`.", "",
              "| scene | budget (s) | " + " | ".join(ERROR_METHODS) + " | default / best Mitsuba |",
              "|---|---|" + "---|" * len(ERROR_METHODS) + "---|"]
-    for scene in ERROR_SCENES:
-        for budget in ERROR_BUDGETS:
-            vals = {m: median(scene, m, budget, "relmse") for m in ERROR_METHODS}
-            best = min(vals["mitsuba-progressive"], vals["mitsuba-spp"])
-            lines.append(f"| {scene} | {budget:g} | " + " | ".join(f"{vals[m]:.4g}"
-                         for m in ERROR_METHODS) + f" | {vals[DEFAULT_POLICY] / best:.2f} |")
+    for key, title in (("relmse", "relMSE"), ("flip", "FLIP (HDR)")):
+        if key != "relmse":
+            lines += ["", f"Median {title}:", "",
+                      "| scene | budget (s) | " + " | ".join(ERROR_METHODS)
+                      + " | default / best Mitsuba |",
+                      "|---|---|" + "---|" * len(ERROR_METHODS) + "---|"]
+        for scene in names:
+            for budget in ERROR_BUDGETS:
+                vals = {m: median(scene, m, budget, key) for m in ERROR_METHODS}
+                best = min(vals["mitsuba-progressive"], vals["mitsuba-spp"])
+                lines.append(f"| {scene} | {budget:g} | " + " | ".join(
+                    f"{vals[m]:.4g}" for m in ERROR_METHODS)
+                    + f" | {vals[DEFAULT_POLICY] / best:.2f} |")
     return "\n".join(lines)
 
 
@@ -306,7 +321,7 @@ def _error_plots(rows) -> None:
         import matplotlib.pyplot as plt
     except ImportError:
         return
-    for scene in ERROR_SCENES:
+    for scene in sorted({r["scene"] for r in rows}):
         fig, ax = plt.subplots(figsize=(5, 3.6), dpi=100)
         for method in ERROR_METHODS:
             sel = [r for r in rows if r["scene"] == scene and r["method"] == method]

@@ -1,4 +1,4 @@
-"""Image error against a reference: MSE, RMSE, relMSE, PSNR.
+"""Image error against a reference: MSE, RMSE, relMSE, PSNR, FLIP.
 
 Each takes H x W x C numpy arrays (linear radiance) and refuses arrays of
 different shapes or with NaN/Inf, which would make any figure meaningless.
@@ -50,3 +50,21 @@ def psnr(image, reference, peak: float | None = None) -> float:
     error = mse(image, reference)
     peak = float(np.max(reference)) if peak is None else peak
     return float("inf") if error == 0 else float(10 * np.log10(peak * peak / error))
+
+
+def flip(image, reference, hdr: bool = True) -> float:
+    """Mean FLIP error (NVIDIA's perceptual difference, package
+    ``flip-evaluator``): HDR on linear radiance, or LDR on the images clipped
+    to [0, 1] (taken as linear)."""
+    image, reference = _check(image, reference)
+    try:
+        import flip_evaluator
+    except ImportError as error:
+        raise ImportError("metrics.flip needs the package flip-evaluator "
+                          "(pip install flip-evaluator)") from error
+    image, reference = (np.maximum(a, 0).astype(np.float32) for a in (image, reference))
+    if not hdr:
+        image, reference = np.clip(image, 0, 1), np.clip(reference, 0, 1)
+    _, mean, _ = flip_evaluator.evaluate(reference, image, "HDR" if hdr else "LDR",
+                                         inputsRGB=False, applyMagma=False)
+    return float(mean)

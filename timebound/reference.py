@@ -44,6 +44,17 @@ def scene_digest(path: Path, seen=None) -> str:
     return h.hexdigest()
 
 
+def load_scene_file(path: Path, params: dict | None = None) -> mi.Scene:
+    """A scene file with XML parameters (Mitsuba XML) or without (the other
+    formats ``timebound.load`` reads)."""
+    from .api import load
+    if path.suffix.lower() == ".xml":
+        return mi.load_file(str(path), **{k: str(v) for k, v in (params or {}).items()})
+    if params:
+        raise ValueError(f"{path}: parameters {sorted(params)} apply to Mitsuba XML only")
+    return load(path)
+
+
 def reference(scene_path, spp: int = 1024, max_depth: int | None = None, seed: int = 0x5eed,
               params: dict | None = None, cache: bool = True):
     """The converged image of a scene file (H x W x 3 float32) and its
@@ -52,7 +63,7 @@ def reference(scene_path, spp: int = 1024, max_depth: int | None = None, seed: i
     from .api import scene_options
     path = Path(scene_path).resolve()
     params = {k: str(v) for k, v in (params or {}).items()}
-    scene = mi.load_file(str(path), **params)
+    scene = load_scene_file(path, params)
     if max_depth is None:
         max_depth = scene_options(scene).get("max_depth", -1)
     settings = {"spp": spp, "max_depth": max_depth, "seed": seed, "params": params,
