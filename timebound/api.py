@@ -52,7 +52,7 @@ def save_image(image: np.ndarray, path) -> None:
 
 def load(scene) -> mi.Scene:
     """An ``mi.Scene`` from a Mitsuba XML file, another renderer's scene file
-    (``.nff``; see :mod:`timebound.scenes`), a scene dict, or a scene."""
+    (``.nff``, ``.dat``; see :mod:`timebound.scenes`), a scene dict, or a scene."""
     if isinstance(scene, mi.Scene):
         return scene
     if isinstance(scene, dict):
@@ -63,12 +63,14 @@ def load(scene) -> mi.Scene:
             raise FileNotFoundError(f"{path}: no such scene file")
         if path.suffix.lower() == ".xml":
             return _unwrap_option_errors(mi.load_file, str(path))
-        from .scenes import READERS, to_dict
+        from .scenes import READERS, to_dict_with_info
         if path.suffix.lower() in READERS:
-            scene = to_dict(path)
-            # Files of other renderers name no integrator: Mitsuba's path
-            # renders them with mi.render, timebound.render uses its own.
-            scene.setdefault("integrator", {"type": "path"})
+            scene, info = to_dict_with_info(path)
+            # Files of other renderers name no integrator: Mitsuba's path,
+            # with the file's ray depth where it has one, renders them with
+            # mi.render, and timebound.render takes its max_depth.
+            scene.setdefault("integrator", {"type": "path",
+                                            "max_depth": getattr(info, "max_depth", -1)})
             return mi.load_dict(scene)
         raise ValueError(f"{path}: unsupported scene format {path.suffix!r} (expected .xml "
                          f"or {', '.join(sorted(READERS))})")

@@ -1,7 +1,7 @@
 """Scene readers: files of other renderers' formats as Mitsuba scene dicts.
 
-``to_dict(path)`` picks the reader by the file's suffix (only ``.nff``, Eric
-Haines' Neutral File Format, for now). Readers raise
+``to_dict(path)`` picks the reader by the file's suffix: ``.nff`` (Eric
+Haines' Neutral File Format) or ``.dat`` (Tachyon's scene language). Readers raise
 :class:`SceneFormatError` (a ``ValueError``) naming the file, the line and
 what was expected.
 """
@@ -13,15 +13,17 @@ from pathlib import Path
 
 from .errors import SceneFormatError
 from .nff import NffInfo, material_to_bsdf, read_nff, read_nff_with_info
+from .tachyon import TachyonInfo, read_tachyon, read_tachyon_with_info
 
-#: Suffix (lower case) -> reader returning a Mitsuba scene dict.
-READERS = {".nff": read_nff}
+#: Suffix (lower case) -> reader returning (Mitsuba scene dict, info).
+READERS = {".nff": read_nff_with_info, ".dat": read_tachyon_with_info}
 
 
-def to_dict(path: str | os.PathLike, **options) -> dict:
+def to_dict_with_info(path: str | os.PathLike, **options):
     """The Mitsuba scene dict of a scene file, chosen by its suffix
-    (case-insensitive). ``options`` go to the reader (e.g. ``cone_segments``
-    for NFF)."""
+    (case-insensitive), and what the reader learnt that the dict cannot hold
+    (background, ray depth, counts). ``options`` go to the reader (e.g.
+    ``cone_segments`` for NFF)."""
     suffix = Path(path).suffix.lower()
     reader = READERS.get(suffix)
     if reader is None:
@@ -30,5 +32,11 @@ def to_dict(path: str | os.PathLike, **options) -> dict:
     return reader(path, **options)
 
 
-__all__ = ["to_dict", "read_nff", "read_nff_with_info", "NffInfo", "SceneFormatError",
-           "material_to_bsdf", "READERS"]
+def to_dict(path: str | os.PathLike, **options) -> dict:
+    """The Mitsuba scene dict of a scene file (see :func:`to_dict_with_info`)."""
+    return to_dict_with_info(path, **options)[0]
+
+
+__all__ = ["to_dict", "to_dict_with_info", "read_nff", "read_nff_with_info", "NffInfo", "SceneFormatError",
+           "material_to_bsdf", "READERS", "read_tachyon", "read_tachyon_with_info",
+           "TachyonInfo"]
