@@ -27,7 +27,7 @@ DRAIN_END = 2048
 #: No wave's per-lane work may be predicted to take more than this share of
 #: the time left: waves shrink as the deadline nears, so that the last one,
 #: whose misfit (which grows with its size) is the overshoot, is small.
-SHRINK = 0.5
+SHRINK = 0.75
 #: First waves under a deadline, before the cost model has data.
 PROBE_WAVE = 4096
 #: Below this share of live slots, a wave runs on the live slots only.
@@ -153,9 +153,15 @@ class Planner:
         lanes = min(remaining, self.largest_wave)
         if self.has_deadline:
             m = self.paths
-            reserve = self.finish.upper(0) + self.fill_reserve(next_rank)
-            lanes = min(lanes, m.lanes_within(time_left - reserve),
-                        int(SHRINK * time_left / max(m.per_lane, 1e-12)))
+
+            def fitting(reserve):
+                return min(lanes, m.lanes_within(time_left - reserve),
+                           int(SHRINK * time_left / max(m.per_lane, 1e-12)))
+            # Hole filling needs time only if this wave leaves the first pass
+            # unfinished.
+            lanes = fitting(self.finish.upper(0))
+            if next_rank + lanes < self.pixels:
+                lanes = fitting(self.finish.upper(0) + self.fill_reserve(next_rank))
             if m.samples < 3:
                 lanes = min(lanes, PROBE_WAVE << (2 * m.samples))
             if lanes < MIN_WAVE and not (lanes == remaining and lanes >= 2):
