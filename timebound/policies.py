@@ -134,6 +134,8 @@ def scrambled_zorder(width: int, height: int, seed: int) -> np.ndarray:
 
 #: Ranks per block of the Z-order that are taken in pixel order (see below).
 COHERENT_BLOCK = 8192
+#: The first camera samples of a render, taken in the spread order exactly.
+SPREAD_PREFIX = 4096
 
 
 @functools.lru_cache(maxsize=8)
@@ -153,24 +155,30 @@ def coherent_zorder(width: int, height: int, seed: int, block: int = COHERENT_BL
 class ZOrderPolicy(Policy):
     """Pass-major in a scrambled, bit-reversed Z-order: every pass covers the
     image evenly, so any stopping point leaves an even spread of samples.
-    The first pass takes pixels in that order exactly (any prefix of it is
-    spread over the image, which matters most when the deadline cuts it);
-    later passes take each block of it in pixel order, for coherent lanes."""
+    The first SPREAD_PREFIX samples take pixels in that order exactly (any
+    prefix of them is spread over the image, which matters when a tiny budget
+    cuts them); the rest take each block of it in pixel order, for coherent
+    lanes (a wave of whole blocks covers the same pixels)."""
 
     name = "zorder"
 
+    #: The scrambling of the order: fixed, so that the tables are computed
+    #: once per image size (the seed of a render changes its samples, not
+    #: this order; computing it takes longer than a short budget can spare).
+    scramble = 0
+
     def pixel_order(self):
-        return scrambled_zorder(self.width, self.height, self.seed)
+        return scrambled_zorder(self.width, self.height, self.scramble)
 
     def prepare(self, width, height, spp, seed):
         super().prepare(width, height, spp, seed)
-        self._coherent = dr.copy(mi.UInt32(coherent_zorder(width, height, seed)))
+        self._coherent = dr.copy(mi.UInt32(coherent_zorder(width, height, self.scramble)))
 
     def camera_sample(self, rank):
         index, sample = rank % self._pixels, rank // self._pixels
-        first = dr.gather(mi.UInt32, self._order, index)
-        later = dr.gather(mi.UInt32, self._coherent, index)
-        return dr.select(sample == 0, first, later), sample
+        spread = dr.gather(mi.UInt32, self._order, index)
+        coherent = dr.gather(mi.UInt32, self._coherent, index)
+        return dr.select(rank < dr.opaque(mi.UInt32, SPREAD_PREFIX), spread, coherent), sample
 
 
 class WeightPolicy(ZOrderPolicy):
