@@ -27,7 +27,7 @@ DRAIN_END = 2048
 #: No wave's per-lane work may be predicted to take more than this share of
 #: the time left: waves shrink as the deadline nears, so that the last one,
 #: whose misfit (which grows with its size) is the overshoot, is small.
-SHRINK = 0.75
+SHRINK = 0.5
 #: First waves under a deadline, before the cost model has data.
 PROBE_WAVE = 4096
 #: Below this share of live slots, a wave runs on the live slots only.
