@@ -73,6 +73,23 @@ def envmap_scene(res: int = 20) -> dict:
     }
 
 
+def meshes(scene_dict: dict) -> list:
+    """The in-memory meshes of a scene dict made by a scene reader."""
+    return [v for v in scene_dict.values() if isinstance(v, mi.Mesh)]
+
+
+def mesh_arrays(mesh) -> dict:
+    """A mesh's positions, faces and, where it has them, normals and uv."""
+    params = mi.traverse(mesh)
+    out = {"positions": np.array(params["vertex_positions"]).reshape(-1, 3),
+           "faces": np.array(params["faces"]).reshape(-1, 3)}
+    if mesh.has_vertex_normals():
+        out["normals"] = np.array(params["vertex_normals"]).reshape(-1, 3)
+    if mesh.has_vertex_texcoords():
+        out["uv"] = np.array(params["vertex_texcoords"]).reshape(-1, 2)
+    return out
+
+
 def per_seed_means(render_one, seeds) -> np.ndarray:
     """Stack of images, one per seed: shape (seeds, H, W, 3)."""
     return np.stack([np.asarray(render_one(seed), dtype=np.float64)[..., :3] for seed in seeds])

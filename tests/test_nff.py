@@ -16,6 +16,7 @@ import mitsuba as mi
 from timebound.scenes import (SceneFormatError, material_to_bsdf, read_nff, read_nff_with_info,
                               to_dict)
 from timebound.scenes import nff
+from conftest import mesh_arrays, meshes
 
 SPD = Path(__file__).resolve().parents[2] / "shared" / "scenes" / "spd"
 SPD_FILES = sorted(SPD.glob("*.nff")) if SPD.is_dir() else []
@@ -41,17 +42,6 @@ def write(tmp_path, body: str, header: str = HEADER, name: str = "scene.nff") ->
     return path
 
 
-def meshes(scene_dict: dict) -> list:
-    return [v for v in scene_dict.values() if isinstance(v, mi.Mesh)]
-
-
-def mesh_arrays(mesh) -> dict:
-    params = mi.traverse(mesh)
-    out = {"positions": np.array(params["vertex_positions"]).reshape(-1, 3),
-           "faces": np.array(params["faces"]).reshape(-1, 3)}
-    if mesh.has_vertex_normals():
-        out["normals"] = np.array(params["vertex_normals"]).reshape(-1, 3)
-    return out
 
 
 def triangle_areas(arrays) -> np.ndarray:

@@ -17,6 +17,7 @@ import mitsuba as mi
 
 from timebound.scenes import SceneFormatError, read_tachyon, read_tachyon_with_info, to_dict
 from timebound.scenes import tachyon
+from conftest import mesh_arrays, meshes
 
 TACHYON = Path(__file__).resolve().parents[2] / "shared" / "scenes" / "tachyon"
 DAT_FILES = sorted(TACHYON.glob("*.dat")) if TACHYON.is_dir() else []
@@ -52,19 +53,6 @@ def quiet(path, **kw):
         return read_tachyon_with_info(path, **kw)
 
 
-def meshes(scene_dict: dict) -> list:
-    return [v for v in scene_dict.values() if isinstance(v, mi.Mesh)]
-
-
-def mesh_arrays(mesh) -> dict:
-    params = mi.traverse(mesh)
-    out = {"positions": np.array(params["vertex_positions"]).reshape(-1, 3),
-           "faces": np.array(params["faces"]).reshape(-1, 3)}
-    if mesh.has_vertex_normals():
-        out["normals"] = np.array(params["vertex_normals"]).reshape(-1, 3)
-    if mesh.has_vertex_texcoords():
-        out["uv"] = np.array(params["vertex_texcoords"]).reshape(-1, 2)
-    return out
 
 
 def area(arrays) -> float:
