@@ -6,7 +6,7 @@ Databases (SPD), producing a Mitsuba 3 scene dict.
 dict cannot carry (the background colour) and what the reader did (primitive
 counts, degenerate primitives dropped).
 
-How each directive maps (see ``shared/scenes/spd/NFF-SPEC.md`` for the format):
+How each directive maps (the format is that of Eric Haines' NFF specification):
 
 * ``v``  -> a ``perspective`` sensor (:func:`view_to_sensor`).
 * ``b``  -> :attr:`NffInfo.background` only. In the SPD the background is what

@@ -1263,7 +1263,7 @@ def camera_to_sensor(cam: _Camera, width: int, height: int, near_clip: float,
     horizontally on a square image. (Tachyon's API function
     ``rt_camera_vfov`` assumes ``zoom = 1 / tan(vfov / 2)``, i.e. 90 degrees
     for ZOOM 1, but the renders follow the image-plane code.) Checked
-    against Tachyon's own renders in ``shared/scenes/tachyon/reference``:
+    against Tachyon's own renders of its example scenes:
     rendered at 64x64, the silhouette of teapot.dat (ZOOM 1.20711) overlaps
     the reference's by 0.965 (intersection over union) with this field of
     view, by 0.26 with the 90-degree reading and by 0.81 mirrored; in
