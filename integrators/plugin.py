@@ -24,9 +24,6 @@ def options_from_properties(props: mi.Properties) -> RenderOptions:
     for name in PROPERTIES:
         if name in props:
             values[name] = props.get(name)
-    if values.get("budget") is not None and isinstance(values["budget"], int) \
-            and not isinstance(values["budget"], bool):
-        values["budget"] = float(values["budget"])
     return RenderOptions(**{**{n: getattr(defaults, n) for n in PROPERTIES}, **values})
 
 

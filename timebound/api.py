@@ -134,8 +134,6 @@ def render(scene, budget: float | None = None, spp: int | None = None, seed: int
     if unknown:
         raise TypeError(f"render(): unknown option(s) {', '.join(sorted(unknown))}; "
                         f"accepted: {', '.join(RenderOptions.names())}")
-    if isinstance(budget, int) and not isinstance(budget, bool):
-        budget = float(budget)
     for t in timeline:
         if isinstance(t, bool) or not isinstance(t, (int, float)) or not 0 <= t < math.inf:
             raise ValueError(f"timeline: expected render times in seconds >= 0, got {t!r}")

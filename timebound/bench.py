@@ -502,40 +502,31 @@ STUDIES = {"equal-spp": equal_spp, "profile": profile, "specialize": specialize,
            "deadline": deadline, "error": error}
 
 
+#: The processes a study starts (one method or scene each): worker and its arguments.
+WORKERS = {
+    "_worker": (worker, (("--method", str), ("--options", str), ("--scene", str),
+                         ("--spp", int), ("--max-depth", int), ("--reps", int))),
+    "_deadline": (deadline_worker, (("--scene", str), ("--reps", int))),
+    "_error": (error_worker, (("--method", str), ("--seeds", int), ("--ref-spp", int))),
+    "_profile": (profile_worker, (("--scene", str), ("--spp", int), ("--max-depth", int))),
+}
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="timebound bench")
     sub = parser.add_subparsers(dest="study")
-    w = sub.add_parser("_worker")
-    for name, kind in (("--method", str), ("--options", str), ("--scene", str),
-                       ("--spp", int), ("--max-depth", int), ("--reps", int)):
-        w.add_argument(name, type=kind, required=True)
     for name in STUDIES:
         p = sub.add_parser(name)
         p.add_argument("--rounds", type=int, default=3)
         p.add_argument("--reps", type=int, default=2)
         p.add_argument("--no-write", action="store_true", help="print, do not update BENCHMARKS.md")
-    d = sub.add_parser("_deadline")
-    d.add_argument("--scene", required=True)
-    d.add_argument("--reps", type=int, required=True)
-    e = sub.add_parser("_error")
-    e.add_argument("--method", required=True)
-    e.add_argument("--seeds", type=int, required=True)
-    e.add_argument("--ref-spp", type=int, required=True)
-    pr = sub.add_parser("_profile")
-    for name, kind in (("--scene", str), ("--spp", int), ("--max-depth", int)):
-        pr.add_argument(name, type=kind, required=True)
+    for name, (_, arguments) in WORKERS.items():
+        w = sub.add_parser(name)
+        for flag, kind in arguments:
+            w.add_argument(flag, type=kind, required=True)
     args = parser.parse_args(argv)
-    if args.study == "_error":
-        error_worker(args)
-        return 0
-    if args.study == "_profile":
-        profile_worker(args)
-        return 0
-    if args.study == "_worker":
-        worker(args)
-        return 0
-    if args.study == "_deadline":
-        deadline_worker(args)
+    if args.study in WORKERS:
+        WORKERS[args.study][0](args)
         return 0
     studies = [args.study] if args.study else list(STUDIES)
     for study in studies:

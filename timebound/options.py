@@ -39,6 +39,8 @@ class RenderOptions:
 
     def __post_init__(self):
         _check_budget(self.budget)
+        if isinstance(self.budget, int) and not isinstance(self.budget, bool):
+            object.__setattr__(self, "budget", float(self.budget))  # seconds, always a float
         _check_int("spp", self.spp, minimum=1, optional=True)
         _check_int("seed", self.seed, minimum=0)
         _check_int("max_depth", self.max_depth, minimum=-1)
