@@ -177,10 +177,10 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
         # cost grows with the paths in flight and was reserved above.
         t_finish = time.perf_counter()
         report.paths_in_flight = pool.n_alive
-        if pool.n_alive and settings.deferred:
-            report.rays["shadow"] += pool.settle_shadows(scene, pool.pending_slots())
+        settled, tensor, covered, fill_time = _settle_and_develop(scene, film, block, pool,
+                                                                  settings)
+        report.rays["shadow"] += settled
         report.shadows_pending = pool.pending_shadows()
-        tensor, covered, fill_time = develop(film, block, pool)
         report.pixel_coverage = float(covered.mean())
         report.develop_time = time.perf_counter() - t_finish
         if fill_time:
@@ -232,12 +232,19 @@ def _select(pool: Pool, policy, lanes: int, n_camera: int, next_rank: int):
     return np.concatenate([live_slots, free_slots]), len(live_slots)
 
 
-def _snapshot(scene, film, block, pool, settings) -> np.ndarray:
-    """The image the render would return now (deferred shadows settled:
-    tracing them early is as unbiased as tracing them with the next bounce)."""
+def _settle_and_develop(scene, film, block, pool, settings):
+    """Trace the deferred shadow rays still pending (tracing them now is as
+    unbiased as tracing them with the next bounce), then develop. Returns the
+    shadow rays traced and what :func:`develop` returns."""
+    settled = 0
     if pool.n_alive and settings.deferred:
-        pool.settle_shadows(scene, pool.pending_slots())
-    tensor = develop(film, block, pool)[0]
+        settled = pool.settle_shadows(scene, pool.pending_slots())
+    return (settled, *develop(film, block, pool))
+
+
+def _snapshot(scene, film, block, pool, settings) -> np.ndarray:
+    """The image the render would return now."""
+    tensor = _settle_and_develop(scene, film, block, pool, settings)[1]
     return np.array(tensor, dtype=np.float32)[..., :3]
 
 
