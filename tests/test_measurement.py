@@ -66,10 +66,9 @@ def test_reference_is_cached_and_keyed_by_settings(tmp_path, monkeypatch):
 
 def test_mitsuba_baselines_respect_the_budget_and_average_passes():
     scene = timebound.load(plane_under_sky())
-    baselines.mitsuba_progressive(scene, 0.0)
+    planner = baselines.SppPlanner(scene)  # compiles path's kernel for both
     image, elapsed, passes = baselines.mitsuba_progressive(scene, 0.2)
     assert passes >= 2 and elapsed < 0.2 + 0.3
     assert np.abs(image.mean() - 1.0) < 0.05
-    planner = baselines.SppPlanner(scene)
     image, elapsed, spp = planner(scene, 0.2)
     assert spp >= 1 and np.isfinite(image).all()

@@ -261,8 +261,7 @@ def error_worker(args) -> None:
         max_depth = timebound.api.scene_options(scene).get("max_depth", -1)
         ref, _ = reference(path, spp=args.ref_spp, max_depth=max_depth, params=params)
         if args.method.startswith("mitsuba"):
-            spp_planner = baselines.SppPlanner(scene, max_depth)
-            baselines.mitsuba_progressive(scene, 0.0, max_depth)
+            spp_planner = baselines.SppPlanner(scene, max_depth)  # compiles path's kernel
 
             def run(budget, seed):
                 if args.method == "mitsuba-spp":
