@@ -291,26 +291,49 @@ def _eval_normal_incidence(bsdf_dict) -> np.ndarray:
     return np.array(value).ravel()
 
 
-def test_material_weights_add_up_and_normalise():
+def test_classic_material_has_every_term_of_the_spd_model():
+    colour = (1.0, 0.5, 0.25)
+    shiny = material_to_bsdf(colour, 0.3, 0.5, 3, 0, 1)
+    assert shiny == {"type": "classic",
+                     "diffuse_reflectance": {"type": "rgb", "value": [0.3, 0.15, 0.075]},
+                     "highlight_reflectance": 0.5, "exponent": 3.0, "specular_reflectance": 0.5}
+    # Along the mirror direction the Phong highlight is Ks / pi, the
+    # diffuse term Kd * C / pi (times the cosine, 1 here).
+    np.testing.assert_allclose(_eval_normal_incidence(shiny),
+                               (np.multiply(colour, 0.3) + 0.5) / math.pi, rtol=1e-5)
+    # Kd + Ks + T = 2: every weight halves; the glass refracts by its ior.
+    glass = material_to_bsdf(colour, 0.8, 0.6, 100, 0.6, 1.5)
+    assert glass["specular_transmittance"] == pytest.approx(0.3) and glass["ior"] == 1.5
+    assert glass["specular_reflectance"] == pytest.approx(0.3)
+    assert glass["diffuse_reflectance"]["value"][0] == pytest.approx(0.4)
+    # Shine below 1 is read as 1 (the BSDF's smallest exponent).
+    assert material_to_bsdf(colour, 0, 0.5, 0, 0, 1)["exponent"] == 1.0
+    for d in (shiny, glass):
+        mi.load_dict(d)
+    with pytest.raises(ValueError, match="index of refraction"):
+        material_to_bsdf(colour, 0, 0, 1, 0.9, 0)
+
+
+def test_portable_material_weights_add_up_and_normalise():
     colour = (1.0, 0.5, 0.25)
     # Kd only: reflectance Kd * C.
-    np.testing.assert_allclose(_eval_normal_incidence(material_to_bsdf(colour, 0.6, 0, 1, 0, 1)),
+    np.testing.assert_allclose(_eval_normal_incidence(material_to_bsdf(colour, 0.6, 0, 1, 0, 1, portable=True)),
                                np.multiply(colour, 0.6) / math.pi, rtol=1e-5)
     # Kd + Ks <= 1: the diffuse term keeps its weight Kd.
-    mixed = material_to_bsdf(colour, 0.3, 0.5, 3, 0, 1)
+    mixed = material_to_bsdf(colour, 0.3, 0.5, 3, 0, 1, portable=True)
     assert mixed["type"] == "twosided" and mixed["bsdf"]["weight"] == pytest.approx(0.5 / 0.8)
     np.testing.assert_allclose(_eval_normal_incidence(mixed), np.multiply(colour, 0.3) / math.pi,
                                rtol=1e-5)
     # Kd + Ks + T = 2: everything halves.
-    glass = material_to_bsdf(colour, 0.8, 0.6, 100, 0.6, 1.5)
+    glass = material_to_bsdf(colour, 0.8, 0.6, 100, 0.6, 1.5, portable=True)
     assert glass["type"] == "blendbsdf" and glass["weight"] == pytest.approx(0.3)
     assert glass["bsdf_1"]["type"] == "dielectric" and glass["bsdf_1"]["int_ior"] == 1.5
     np.testing.assert_allclose(_eval_normal_incidence(glass), np.multiply(colour, 0.4) / math.pi,
                                rtol=1e-5)
     # Zero-weight parts are left out; ior is ignored without transmission.
-    assert material_to_bsdf(colour, 1, 0, 100000, 0, 0)["bsdf"]["type"] == "diffuse"
-    assert material_to_bsdf(colour, 0, 0, 1, 0.9, 1.5)["type"] == "dielectric"
-    assert material_to_bsdf(colour, 0, 0.5, 1, 0, 0)["bsdf"]["type"] == "conductor"
+    assert material_to_bsdf(colour, 1, 0, 100000, 0, 0, portable=True)["bsdf"]["type"] == "diffuse"
+    assert material_to_bsdf(colour, 0, 0, 1, 0.9, 1.5, portable=True)["type"] == "dielectric"
+    assert material_to_bsdf(colour, 0, 0.5, 1, 0, 0, portable=True)["bsdf"]["type"] == "conductor"
 
 
 # --------------------------------------------------------------------------

@@ -123,7 +123,11 @@ def test_example_warnings_name_what_was_ignored():
         read_tachyon(TACHYON / "sc98.dat")
     messages = [str(w.message) for w in record]
     assert any("TEXFUNC 4" in m and "wood" in m and "sc98.dat:36:" in m for m in messages), messages
-    ignored = [m for m in messages if "shading terms" in m]
+    # The classic BSDF has AMBIENT and PHONG; Mitsuba's own plugins have not.
+    assert not [m for m in messages if "shading terms" in m]
+    with pytest.warns(UserWarning) as record:
+        read_tachyon(TACHYON / "sc98.dat", portable=True)
+    ignored = [str(w.message) for w in record if "shading terms" in str(w.message)]
     assert len(ignored) == 1 and "AMBIENT" in ignored[0] and "PHONG" in ignored[0]
 
 
@@ -384,17 +388,44 @@ def _find(d: dict, kind: str) -> list[dict]:
     return out
 
 
-def test_material_weights_are_normalised():
-    opaque = tachyon.material_to_bsdf((0.5, 0.5, 0.5), 0.9, 0.0, 1.0)
+def test_classic_material_has_every_term_of_tachyons_shader():
+    # transtest's right sphere: Kd 0.5, opacity 0.3 -> T 0.7, W = 1.2.
+    glass = tachyon.material_to_bsdf((1, 0.5, 0.5), 0.5, 0.0, 0.3, phong=(0.4, 20, "PLASTIC"),
+                                     ambient=0.1)
+    assert glass == {"type": "classic",
+                     "diffuse_reflectance": {"type": "rgb", "value": pytest.approx(
+                         [0.5 / 1.2, 0.25 / 1.2, 0.25 / 1.2])},
+                     "specular_transmittance": pytest.approx(0.7 / 1.2),
+                     "highlight_reflectance": 0.4, "exponent": 20.0,
+                     "ambient": {"type": "rgb", "value": pytest.approx([0.1, 0.05, 0.05])}}
+    # A METAL highlight takes the colour; a textured one the texture.
+    metal = tachyon.material_to_bsdf((1, 0.5, 0), 0.5, 0.5, 1.0, phong=(0.4, 20, "METAL"))
+    assert metal["highlight_reflectance"]["value"] == pytest.approx([0.4, 0.2, 0.0])
+    assert metal["specular_reflectance"] == 0.5 and "specular_transmittance" not in metal
+
+    def checker(scale):
+        return {"type": "checkerboard", "color0": scale, "color1": 0.0}
+
+    textured = tachyon.material_to_bsdf((1, 1, 1), 0.8, 0.0, 1.0, checker,
+                                        phong=(0.5, 8, "METAL"), ambient=0.2)
+    assert textured["diffuse_reflectance"] == checker(0.8)
+    assert textured["highlight_reflectance"] == checker(0.5)
+    assert textured["ambient"] == checker(0.2)
+    for d in (glass, metal, textured):
+        mi.load_dict(d)
+
+
+def test_portable_material_weights_are_normalised():
+    opaque = tachyon.portable_bsdf((0.5, 0.5, 0.5), 0.9, 0.0, 1.0)
     assert opaque["type"] == "twosided"
     assert opaque["bsdf"]["reflectance"]["value"] == pytest.approx([0.45] * 3)
     # transtest's right sphere: Kd 0.5, opacity 0.3 -> T 0.7, W = 1.2.
-    glass = tachyon.material_to_bsdf((1, 1, 1), 0.5, 0.0, 0.3)
+    glass = tachyon.portable_bsdf((1, 1, 1), 0.5, 0.0, 0.3)
     assert glass["type"] == "blendbsdf" and glass["bsdf_1"]["type"] == "null"
     assert glass["weight"] == pytest.approx(0.7 / 1.2)
     assert _find(glass, "diffuse")[0]["reflectance"]["value"] == pytest.approx([1.0] * 3)
     # W < 1: every term weighs exactly its own value.
-    thin = tachyon.material_to_bsdf((1, 1, 1), 0.2, 0.1, 0.6)
+    thin = tachyon.portable_bsdf((1, 1, 1), 0.2, 0.1, 0.6)
     assert thin["weight"] == pytest.approx(0.4)
     inner = thin["bsdf_0"]["bsdf"]
     assert inner["weight"] == pytest.approx(0.1 / 0.3)
@@ -402,7 +433,7 @@ def test_material_weights_are_normalised():
     mirror = _find(thin, "conductor")[0]["specular_reflectance"]["value"][0]
     assert (1 - 0.4) * (1 - inner["weight"]) * diffuse == pytest.approx(0.2)
     assert (1 - 0.4) * inner["weight"] * mirror == pytest.approx(0.1)
-    assert tachyon.material_to_bsdf((1, 1, 1), 0.0, 0.0, 0.0) == {"type": "null"}
+    assert tachyon.portable_bsdf((1, 1, 1), 0.0, 0.0, 0.0) == {"type": "null"}
     for d in (opaque, glass, thin):
         mi.load_dict(d)
 
@@ -434,14 +465,16 @@ def test_light_intensity_and_attenuation(tmp_path):
 def test_unsupported_keywords_warn_with_their_line(tmp_path):
     body = ("FOG LINEAR START 0 END 10 DENSITY 1 COLOR 1 1 1\n"
             "TEXDEF p AMBIENT 0.3 DIFFUSE 0.5 SPECULAR 0 OPACITY 1 PHONG METAL 0.5 "
-            "PHONG_SIZE 10 COLOR 1 1 1 TEXFUNC 3 CENTER 0 0 0 ROTATE 0 0 0 SCALE 1 1 1\n"
+            "PHONG_SIZE 10 OUTLINE 0.5 OUTLINE_WIDTH 0.1 COLOR 1 1 1 "
+            "TEXFUNC 3 CENTER 0 0 0 ROTATE 0 0 0 SCALE 1 1 1\n"
             "SPHERE CENTER 0 0 0 RAD 1 p\n")
     with pytest.warns(UserWarning) as record:
         read_tachyon(write(tmp_path, body))
     messages = [str(w.message) for w in record]
     assert any(m.startswith(f"{tmp_path / 'scene.dat'}:13:") and "FOG" in m for m in messages)
     assert any(":14:" in m and "TEXFUNC 3" in m and "marble" in m for m in messages)
-    assert any("AMBIENT" in m and "PHONG" in m for m in messages)
+    terms = [m for m in messages if "shading terms" in m]
+    assert len(terms) == 1 and "OUTLINE" in terms[0] and "PHONG" not in terms[0]
 
 
 # --------------------------------------------------------------------------

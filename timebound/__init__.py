@@ -4,7 +4,7 @@ converges to what Mitsuba's ``path`` converges to.
 
 ``import timebound`` picks a libLLVM that Dr.Jit accepts, selects the
 ``llvm_ad_rgb`` variant unless a JIT RGB variant is already set, and registers
-the ``timebound`` integrator with Mitsuba.
+the ``timebound`` integrator and the ``classic`` BSDF with Mitsuba.
 """
 
 from . import _llvm
@@ -17,13 +17,15 @@ SUPPORTED_VARIANTS = ("llvm_ad_rgb", "cuda_ad_rgb", "llvm_rgb", "cuda_rgb")
 
 
 def set_variant(variant: str = "llvm_ad_rgb") -> None:
-    """Switch Mitsuba's variant and register the integrator for it."""
+    """Switch Mitsuba's variant and register the plugins for it."""
     if variant not in SUPPORTED_VARIANTS:
         raise ValueError(f"timebound needs a JIT RGB variant ({', '.join(SUPPORTED_VARIANTS)}), "
                          f"got {variant!r}")
     mi.set_variant(variant)
+    from . import classic
     from .integrators import register
     register()
+    classic.register()
 
 
 if mi.variant() is None:

@@ -10,7 +10,7 @@ Conventions are those of the NFF and Tachyon readers, whose helpers this
 module imports: polygon triangulation (``nff.polygon_pieces``: Newell's
 plane, ear clipping for concave polygons, the file's winding kept),
 ``nff._merge``, in-memory meshes (``nff._make_mesh``), the BSDF lobes
-(``tachyon.material_to_bsdf``, itself built on ``nff.material_to_bsdf``).
+(``tachyon.portable_bsdf``, itself built on ``nff.portable_bsdf``).
 The whole file is parsed and its geometry built in numpy before any Mitsuba
 object is made, so a bad file returns nothing; errors are
 :class:`SceneFormatError` (``file:line: expected ..., got ...``).
@@ -639,7 +639,7 @@ def _smooth_normals(world: np.ndarray, surfaces: list[_Surface], crease: float) 
 def material_to_bsdf(rgb, trans: float = 0.0, two_sided: bool = True) -> dict:
     """A Mitsuba BSDF dict for an AC3D material.
 
-    Tachyon's mapping (:func:`tachyon.material_to_bsdf`) with diffuse
+    Tachyon's mapping (:func:`tachyon.portable_bsdf`) with diffuse
     weight ``1 - trans``, no mirror and opacity ``1 - trans``: a diffuse
     lobe of colour ``rgb`` (clamped to 0..1) of weight ``1 - trans``,
     blended with the ``null`` BSDF (straight-through transmission, no
@@ -649,7 +649,7 @@ def material_to_bsdf(rgb, trans: float = 0.0, two_sided: bool = True) -> dict:
     the surface is black from behind.
     """
     t = min(max(float(trans), 0.0), 1.0)
-    bsdf = tachyon.material_to_bsdf(rgb, 1.0 - t, 0.0, 1.0 - t)
+    bsdf = tachyon.portable_bsdf(rgb, 1.0 - t, 0.0, 1.0 - t)
     return bsdf if two_sided else _one_sided(bsdf)
 
 

@@ -649,12 +649,45 @@ def _merge(pieces: list[_Piece]) -> tuple[np.ndarray, np.ndarray, np.ndarray | N
 # Mitsuba mapping
 # --------------------------------------------------------------------------
 
-def material_to_bsdf(color, kd: float, ks: float, shine: float, t: float, ior: float) -> dict:
-    """A Mitsuba BSDF dict for an NFF ``f`` material, from standard plugins.
+def material_to_bsdf(color, kd: float, ks: float, shine: float, t: float, ior: float,
+                     portable: bool = False) -> dict:
+    """A Mitsuba BSDF dict for an NFF ``f`` material.
 
     The SPD shading model (NFF-SPEC.md section 5) is a *sum* of terms:
     ``Kd*C*diffuse + Ks*(Phong highlight + mirror ray) + T*refracted ray``.
-    Here each term is one lobe:
+    By default it is timebound's ``classic`` BSDF (:mod:`timebound.classic`)
+    with exactly these terms: diffuse reflectance ``Kd*C`` (C clamped to
+    0..1), a white Phong highlight of weight ``Ks`` and exponent ``Shine``
+    (at least 1), a white mirror of weight ``Ks`` and transmission ``T``
+    refracted by ``ior`` (relative to air). With ``W = Kd + Ks + T`` above 1
+    (negative weights read as 0) every weight is divided by ``W``, so that
+    no surface reflects more than it receives, but for the highlight's own
+    small share (at most ``2 Ks / (Shine + 1)``).
+
+    ``portable=True`` builds it from Mitsuba's own plugins instead, for files
+    that Mitsuba must render without timebound (:func:`portable_bsdf`).
+    """
+    if portable:
+        return portable_bsdf(color, kd, ks, t, ior)
+    kd, ks, t = (max(float(x), 0.0) for x in (kd, ks, t))
+    scale = 1.0 / max(1.0, kd + ks + t)
+    colour = [min(max(float(c), 0.0), 1.0) * kd * scale for c in color]
+    bsdf = {"type": "classic", "diffuse_reflectance": {"type": "rgb", "value": colour}}
+    if ks > 0:
+        bsdf.update(highlight_reflectance=ks * scale, exponent=max(float(shine), 1.0),
+                    specular_reflectance=ks * scale)
+    if t > 0:
+        if not ior > 0:
+            raise ValueError(f"a transmitting material (T = {t:g}) needs a positive index of "
+                             f"refraction, got {ior!r}")
+        bsdf.update(specular_transmittance=t * scale, ior=float(ior))
+    return bsdf
+
+
+def portable_bsdf(color, kd: float, ks: float, t: float, ior: float) -> dict:
+    """An NFF material from Mitsuba's standard plugins only.
+
+    Each term of the SPD model is one lobe:
 
     * diffuse: ``diffuse`` with reflectance ``C`` (clamped to 0..1),
     * mirror: ``conductor`` with ``material = "none"`` (a perfect mirror),
@@ -680,8 +713,8 @@ def material_to_bsdf(color, kd: float, ks: float, shine: float, t: float, ior: f
 
     Not representable: the Phong highlight (``Shine``) has no counterpart in
     these plugins; a delta mirror never reflects a point light, so surfaces
-    with Ks > 0 show no highlight. ``shine`` is accepted (so that a dedicated
-    classic-shading BSDF can replace this function) and ignored.
+    with Ks > 0 show no highlight. The transmission keeps Fresnel's factor,
+    which the classic model has not.
     """
     kd, ks, t = (max(float(x), 0.0) for x in (kd, ks, t))
     total = kd + ks + t
@@ -823,14 +856,17 @@ def _make_mesh(name: str, positions: np.ndarray, faces: np.ndarray,
 # Entry points
 # --------------------------------------------------------------------------
 
-def read_nff(path: str | os.PathLike, *, cone_segments: int = CONE_SEGMENTS) -> dict:
+def read_nff(path: str | os.PathLike, *, cone_segments: int = CONE_SEGMENTS,
+             portable: bool = False) -> dict:
     """The Mitsuba scene dict of an NFF file (see :func:`read_nff_with_info`)."""
-    return read_nff_with_info(path, cone_segments=cone_segments)[0]
+    return read_nff_with_info(path, cone_segments=cone_segments, portable=portable)[0]
 
 
-def read_nff_with_info(path: str | os.PathLike, *,
-                       cone_segments: int = CONE_SEGMENTS) -> tuple[dict, NffInfo]:
-    """``(scene_dict, info)`` for an NFF file.
+def read_nff_with_info(path: str | os.PathLike, *, cone_segments: int = CONE_SEGMENTS,
+                       portable: bool = False) -> tuple[dict, NffInfo]:
+    """``(scene_dict, info)`` for an NFF file; materials are ``classic``
+    BSDFs, or Mitsuba's own plugins with ``portable=True``
+    (:func:`material_to_bsdf`).
 
     Raises :class:`SceneFormatError` (file:line: what was expected) for a
     file that is not valid NFF, and ``OSError`` if it cannot be read. Warns
@@ -842,7 +878,7 @@ def read_nff_with_info(path: str | os.PathLike, *,
     parser = _Parser(path, text).parse()
     # All geometry first, in numpy: nothing Mitsuba is made for a bad file.
     materials, dropped = _geometry(parser, cone_segments)
-    scene, triangles, meshes = _scene_dict(parser, materials)
+    scene, triangles, meshes = _scene_dict(parser, materials, portable)
 
     total_dropped = sum(dropped.values())
     if total_dropped:
@@ -877,7 +913,7 @@ def _geometry(parser: _Parser, cone_segments: int) -> tuple[list, dict[str, int]
     return materials, dropped
 
 
-def _scene_dict(parser: _Parser, materials: list) -> tuple[dict, int, int]:
+def _scene_dict(parser: _Parser, materials: list, portable: bool) -> tuple[dict, int, int]:
     """The Mitsuba scene dict (sensor, lights, one mesh per material, one
     sphere shape per sphere), its triangle count and its mesh count."""
     view = parser.view
@@ -894,7 +930,7 @@ def _scene_dict(parser: _Parser, materials: list) -> tuple[dict, int, int]:
         if mesh is None and len(spheres) == 0:
             continue
         # One BSDF object per material, shared by its mesh and its spheres.
-        bsdf = mi.load_dict(material_to_bsdf(material[0:3], *material[3:8]))
+        bsdf = mi.load_dict(material_to_bsdf(material[0:3], *material[3:8], portable=portable))
         if mesh is not None:
             scene[f"mesh_{m}"] = _make_mesh(f"mesh_{m}", *mesh, bsdf)
             triangles += len(mesh[1])

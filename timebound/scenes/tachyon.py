@@ -11,7 +11,7 @@ helpers this module imports: the token stream (``nff._Tokens``, with ``#``
 comments and a line per token), polygon/cone tessellation
 (``nff.polygon_pieces``, ``nff.cone_piece``, ``nff.sphere_rows``,
 ``nff._merge``), in-memory meshes (``nff._make_mesh``), the BSDF lobes
-(``nff.material_to_bsdf``, ``nff._blend``). Everything is parsed and built in
+(``nff.portable_bsdf``, ``nff._blend``). Everything is parsed and built in
 numpy before any Mitsuba object is made, so a bad file returns nothing;
 errors are :class:`SceneFormatError` (``file:line: expected ..., got ...``).
 
@@ -57,8 +57,8 @@ How the language maps
 * Not expressible, parsed and reported by a warning naming keyword and line:
   ``FOG``, ``BACKGROUND_GRADIENT``, ``SHADER_MODE``, ``OUTFILE``, ``VERBOSE``,
   ``FRUSTUM``, ``PROJECTION FISHEYE``, ``SCAPE``, ``TPOLYFILE``, ``MGFFILE``,
-  ``SCALARVOL``. ``AMBIENT``, ``PHONG``, ``TRANSMODE`` and ``OUTLINE`` are
-  collected into one warning per file.
+  ``SCALARVOL``. ``TRANSMODE`` and ``OUTLINE`` (and, with ``portable=True``,
+  ``AMBIENT`` and ``PHONG``) are collected into one warning per file.
 * Degenerate primitives (no area, no radius, no length) are dropped, counted
   per keyword and reported by one warning per file.
 
@@ -87,6 +87,9 @@ SAMPLE_COUNT = nff.SAMPLE_COUNT
 #: tessellated (see :func:`_sphere_piece`) this many stacks and twice as
 #: many slices.
 SEGMENTS = nff.CONE_SEGMENTS
+#: Shading terms beyond diffuse, mirror and opacity that the classic BSDF
+#: expresses (timebound.classic); the rest are warned about and ignored.
+CLASSIC_TERMS = ("AMBIENT", "PHONG")
 #: Half side of the square standing in for an infinite PLANE, and half
 #: length of an infinite CYLINDER, in units of the scene's size (the diagonal
 #: of the box around the finite geometry and the camera). At 200 the edge of
@@ -281,8 +284,10 @@ class _Parser:
         self.counts: dict[str, int] = {}
         #: what is warned about: key -> (message, lines)
         self.notes: dict[str, tuple[str, list[int]]] = {}
-        #: shading terms ignored: name -> lines of the textures using them
-        self.ignored: dict[str, list[int]] = {}
+        #: shading terms beyond diffuse, mirror and opacity: name -> lines
+        #: of the textures using them (which BSDF can express which is the
+        #: mapping's business: CLASSIC_TERMS)
+        self.terms: dict[str, list[int]] = {}
 
     # -- small readers ------------------------------------------------------
     def _error(self, index: int, reason: str) -> SceneFormatError:
@@ -679,7 +684,7 @@ class _Parser:
                 phong = (weight, size, kind.upper())
             elif key == "TRANSMODE":
                 self._word("a mode after 'TRANSMODE'")
-                self.ignored.setdefault("TRANSMODE", []).append(wline)
+                self.terms.setdefault("TRANSMODE", []).append(wline)
             else:
                 raise self._error(index, "expected a texture keyword (AMBIENT, DIFFUSE, SPECULAR, "
                                          "OPACITY, PHONG, COLOR) or 'TEXFUNC' in the texture "
@@ -706,11 +711,11 @@ class _Parser:
         # Missing fields: Tachyon's default texture, except AMBIENT (0).
         ambient = values.get("AMBIENT", 0.0)
         if ambient != 0:
-            self.ignored.setdefault("AMBIENT", []).append(line)
+            self.terms.setdefault("AMBIENT", []).append(line)
         if phong[0] != 0:
-            self.ignored.setdefault("PHONG", []).append(line)
+            self.terms.setdefault("PHONG", []).append(line)
         if values.get("OUTLINE", 0.0) != 0:
-            self.ignored.setdefault("OUTLINE", []).append(line)
+            self.terms.setdefault("OUTLINE", []).append(line)
         return _Texture(
             ambient=ambient, diffuse=values.get("DIFFUSE", 0.9),
             specular=values.get("SPECULAR", 0.0), opacity=values.get("OPACITY", 1.0),
@@ -1129,12 +1134,59 @@ def _texcoords(texture: _Texture, positions: np.ndarray, faces: np.ndarray,
 # --------------------------------------------------------------------------
 
 def material_to_bsdf(color, diffuse: float, specular: float, opacity: float,
-                     texture: Callable[[float], dict] | None = None) -> dict:
-    """A Mitsuba BSDF dict for a Tachyon texture, from standard plugins.
+                     texture: Callable[[float], dict] | None = None,
+                     phong: tuple = (0.0, 100.0, "PLASTIC"), ambient: float = 0.0,
+                     portable: bool = False) -> dict:
+    """A Mitsuba BSDF dict for a Tachyon texture.
 
     Tachyon's shader (README of the example scenes) is a sum:
-    ``Kd*C*direct light + Ks*trace(mirror ray) + (1 - opacity)*trace(same
-    direction)``. Each term is one lobe, with weights ``w = (Kd, Ks, T)``,
+    ``C*(Kd*direct light + Ka) + phong highlight + Ks*trace(mirror ray) +
+    (1 - opacity)*trace(same direction)``. By default it is timebound's
+    ``classic`` BSDF (:mod:`timebound.classic`) with these terms: diffuse
+    reflectance ``Kd*C`` (or the texture ``texture(Kd)``, a Mitsuba texture
+    dict with values ``colour * scale``), an untinted mirror ``Ks`` and a
+    straight-through transmission ``T = 1 - opacity`` (no refraction, no
+    Fresnel term), normalised as Tachyon does not: with ``W = Kd + Ks + T``
+    above 1 each weight is divided by ``W``, so that no surface reflects more
+    than it receives (a path tracer needs that; Tachyon stops at RAYDEPTH).
+    ``phong = (weight, exponent, PLASTIC|METAL)`` is the Phong highlight,
+    white for PLASTIC and tinted by the colour for METAL, as Tachyon's; and
+    ``ambient`` is ``Ka``: the flat term ``Ka*C`` that
+    ``style="whitted"`` adds.
+
+    ``portable=True`` builds it from Mitsuba's own plugins instead (no
+    highlight, no ambient; :func:`portable_bsdf`).
+    """
+    if portable:
+        return portable_bsdf(color, diffuse, specular, opacity, texture)
+    kd, ks = max(float(diffuse), 0.0), max(float(specular), 0.0)
+    t = min(max(1.0 - float(opacity), 0.0), 1.0)
+    norm = max(kd + ks + t, 1.0)
+
+    def coloured(scale: float):
+        if texture is not None:
+            return texture(scale)
+        return {"type": "rgb", "value": [min(max(float(c), 0.0), 1.0) * scale for c in color]}
+
+    bsdf = {"type": "classic", "diffuse_reflectance": coloured(kd / norm)}
+    if ks > 0:
+        bsdf["specular_reflectance"] = ks / norm
+    if t > 0:
+        bsdf["specular_transmittance"] = t / norm
+    weight, exponent, kind = phong
+    if weight > 0:
+        bsdf.update(highlight_reflectance=coloured(weight) if kind == "METAL" else float(weight),
+                    exponent=max(float(exponent), 1.0))
+    if ambient > 0:
+        bsdf["ambient"] = coloured(float(ambient))
+    return bsdf
+
+
+def portable_bsdf(color, diffuse: float, specular: float, opacity: float,
+                  texture: Callable[[float], dict] | None = None) -> dict:
+    """A Tachyon texture from Mitsuba's standard plugins only.
+
+    Each term of Tachyon's shader but the highlight and the ambient is one lobe, with weights ``w = (Kd, Ks, T)``,
     ``T = 1 - opacity`` (negative ones read as 0):
 
     * diffuse: ``diffuse`` with reflectance ``C`` (clamped to 0..1), or the
@@ -1153,15 +1205,15 @@ def material_to_bsdf(color, diffuse: float, specular: float, opacity: float,
       the surface as opaque for shadow rays: shadows of transparent objects
       are black there.)
 
-    The weights are normalised as in :func:`nff.material_to_bsdf`: with
+    The weights are normalised as in :func:`nff.portable_bsdf`: with
     ``W = Kd + Ks + T``, each term weighs exactly ``w_i`` while ``W <= 1``
     (the rest is absorbed) and ``w_i / W`` above 1, so no surface reflects
     more than it receives. The reflective lobes are built by
-    ``nff.material_to_bsdf`` (``twosided`` diffuse + mirror, weights
+    ``nff.portable_bsdf`` (``twosided`` diffuse + mirror, weights
     ``Kd : Ks``, albedo scaled to what is left after the transmission) and
     blended with ``null`` at weight ``T / max(W, 1)``.
 
-    AMBIENT and PHONG have no counterpart here (the reader warns about them).
+    AMBIENT and PHONG have no counterpart here.
     """
     kd, ks = max(float(diffuse), 0.0), max(float(specular), 0.0)
     t = min(max(1.0 - float(opacity), 0.0), 1.0)
@@ -1175,7 +1227,7 @@ def material_to_bsdf(color, diffuse: float, specular: float, opacity: float,
     albedo = (reflective_total / norm) / (1.0 - null_weight)
     k = albedo / reflective_total if reflective_total > 0 else 0.0
     base = (1.0, 1.0, 1.0) if texture is not None else color
-    reflective = nff.material_to_bsdf(base, kd * k, ks * k, 0.0, 0.0, 1.0)
+    reflective = nff.portable_bsdf(base, kd * k, ks * k, 0.0, 1.0)
     if texture is not None and kd > 0:
         _retexture(reflective, texture)
     if null_weight == 0:
@@ -1442,7 +1494,8 @@ _SPHERE_UV_FRAME = [[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, -1.0, 0.0], [0.0, 1.0, 0.0,
                     [0.0, 0.0, 0.0, 1.0]]
 
 
-def _scene_dict(parser: _Parser, materials: list, bounds, size: float) -> tuple[dict, dict]:
+def _scene_dict(parser: _Parser, materials: list, bounds, size: float,
+                portable: bool) -> tuple[dict, dict]:
     cam = parser.camera
     width, height = parser.resolution
     centre = np.asarray(cam.center, dtype=np.float64)
@@ -1505,8 +1558,10 @@ def _scene_dict(parser: _Parser, materials: list, bounds, size: float) -> tuple[
         if mesh is None and len(spheres) == 0:
             continue
         factory = _texture_factory(texture, parser.images)
+        phong = (texture.phong, texture.phong_size, texture.phong_type)
         bsdf = mi.load_dict(material_to_bsdf(texture.color, texture.diffuse, texture.specular,
-                                             texture.opacity, factory))
+                                             texture.opacity, factory, phong, texture.ambient,
+                                             portable))
         if mesh is not None:
             positions, faces, normals, texcoords = mesh
             scene[f"mesh_{m}"] = nff._make_mesh(f"mesh_{m}", positions, faces, normals, bsdf,
@@ -1532,21 +1587,25 @@ def _scene_dict(parser: _Parser, materials: list, bounds, size: float) -> tuple[
 # Entry points
 # --------------------------------------------------------------------------
 
-def read_tachyon(path: str | os.PathLike, *, segments: int = SEGMENTS) -> dict:
+def read_tachyon(path: str | os.PathLike, *, segments: int = SEGMENTS,
+                 portable: bool = False) -> dict:
     """The Mitsuba scene dict of a Tachyon file (see
     :func:`read_tachyon_with_info`)."""
-    return read_tachyon_with_info(path, segments=segments)[0]
+    return read_tachyon_with_info(path, segments=segments, portable=portable)[0]
 
 
-def read_tachyon_with_info(path: str | os.PathLike, *,
-                           segments: int = SEGMENTS) -> tuple[dict, TachyonInfo]:
-    """``(scene_dict, info)`` for a Tachyon ``.dat`` file.
+def read_tachyon_with_info(path: str | os.PathLike, *, segments: int = SEGMENTS,
+                           portable: bool = False) -> tuple[dict, TachyonInfo]:
+    """``(scene_dict, info)`` for a Tachyon ``.dat`` file; materials are
+    ``classic`` BSDFs, or Mitsuba's own plugins with ``portable=True``
+    (:func:`material_to_bsdf`).
 
     Raises :class:`SceneFormatError` (file:line: what was expected) for a
     file that is not valid Tachyon input (a missing or unreadable image map
     included), and ``OSError`` if the scene file cannot be read. Warns
     (``UserWarning``): once per unsupported keyword (with its lines), once
-    per file for the shading terms that were ignored (AMBIENT, PHONG, ...),
+    per file for the shading terms that were ignored (OUTLINE, TRANSMODE;
+    AMBIENT and PHONG too with ``portable=True``),
     once per procedural texture that fell back to the colour, and once per
     file for degenerate primitives dropped.
     """
@@ -1561,16 +1620,18 @@ def read_tachyon_with_info(path: str | os.PathLike, *,
         points += [bounds[0], bounds[1]]
     size = float(np.linalg.norm(np.max(points, axis=0) - np.min(points, axis=0))) or 1.0
     materials, dropped = _geometry(parser, segments, PLANE_SCALE * size)
-    scene, stats = _scene_dict(parser, materials, bounds, size)
+    scene, stats = _scene_dict(parser, materials, bounds, size, portable)
 
     for message, lines in parser.notes.values():
         warnings.warn(unsupported_note(path, message, lines), stacklevel=2)
-    if parser.ignored:
+    ignored = {name: lines for name, lines in parser.terms.items()
+               if portable or name not in CLASSIC_TERMS}
+    if ignored:
         detail = "; ".join(f"{name} ({len(lines)} texture{'s' if len(lines) > 1 else ''}, first "
-                           f"on line {lines[0]})" for name, lines in parser.ignored.items())
-        warnings.warn(f"{path}:{min(l[0] for l in parser.ignored.values())}: Mitsuba's standard "
-                      f"BSDFs cannot express these Tachyon shading terms, ignored: {detail}",
-                      stacklevel=2)
+                           f"on line {lines[0]})" for name, lines in ignored.items())
+        bsdfs = "Mitsuba's standard BSDFs" if portable else "the classic BSDF"
+        warnings.warn(f"{path}:{min(l[0] for l in ignored.values())}: {bsdfs} cannot express "
+                      f"these Tachyon shading terms, ignored: {detail}", stacklevel=2)
     total_dropped = sum(dropped.values())
     if total_dropped:
         detail = ", ".join(f"{v} {k}" for k, v in dropped.items())
@@ -1584,6 +1645,6 @@ def read_tachyon_with_info(path: str | os.PathLike, *,
         projection=scene["sensor"]["type"], fov=stats["fov"], counts=dict(parser.counts),
         dropped=total_dropped, dropped_by_kind=dropped, triangles=stats["triangles"],
         meshes=stats["meshes"], spheres=stats["spheres"], lights=len(parser.lights),
-        ignored=tuple(parser.ignored), unsupported=unsupported,
+        ignored=tuple(ignored), unsupported=unsupported,
         reference_point=stats["reference"])
     return scene, info

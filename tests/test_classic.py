@@ -1,0 +1,190 @@
+"""The classic shading model (``<bsdf type="classic">``) is a proper BSDF:
+sampling matches its pdf, its sample weights are eval / pdf, its delta
+lobes go where and weigh what the model says, and path tracers converge on
+it alike."""
+
+import math
+
+import drjit as dr
+import mitsuba as mi
+import numpy as np
+import pytest
+from mitsuba.chi2 import BSDFAdapter, ChiSquareTest, SphericalDomain
+
+import timebound  # noqa: F401  (registers the BSDF)
+from conftest import compare_means, mirror_glass_scene, per_seed_means
+
+N = 200_000
+
+SMOOTH = {
+    "diffuse": {"diffuse_reflectance": 0.6},
+    "phong": {"highlight_reflectance": 0.5, "exponent": 3.0},
+    "blinn": {"highlight_reflectance": 0.5, "exponent": 8.0, "highlight": "blinn"},
+    "diffuse + phong": {"diffuse_reflectance": 0.3, "highlight_reflectance": 0.5,
+                        "exponent": 20.0},
+    "every lobe": {"diffuse_reflectance": 0.3, "highlight_reflectance": 0.2, "exponent": 10.0,
+                   "specular_reflectance": 0.2, "specular_transmittance": 0.3, "ior": 1.5},
+}
+
+#: Incident directions: front, back (two-sided), grazing.
+WI = {"front": (0.3, 0.2, 0.9), "back": (0.3, 0.2, -0.9), "grazing": (0.99, 0.0, 0.1)}
+
+
+def _unit(v):
+    v = np.asarray(v, float)
+    return [float(x) for x in v / np.linalg.norm(v)]
+
+
+def _bsdf(**params):
+    return mi.load_dict({"type": "classic", "diffuse_reflectance": 0.0, **params})
+
+
+def _si(wi, n=N):
+    si = dr.zeros(mi.SurfaceInteraction3f, n)
+    si.wi = mi.Vector3f(*_unit(wi))
+    return si
+
+
+def _samples(n=N, seed=3):
+    rng = np.random.default_rng(seed)
+    return mi.Float(rng.random(n)), mi.Point2f(rng.random(n), rng.random(n))
+
+
+@pytest.mark.parametrize("case", SMOOTH)
+@pytest.mark.parametrize("side", WI)
+def test_sampling_matches_the_pdf(case, side):
+    """Pearson's chi-square test of Mitsuba's own BSDF test suite, on the
+    smooth lobes (the delta ones have no density)."""
+    ctx = mi.BSDFContext()
+    ctx.type_mask = +mi.BSDFFlags.Smooth
+    sample, pdf = BSDFAdapter("classic", {"type": "classic", "diffuse_reflectance": 0.0,
+                                          **SMOOTH[case]}, wi=_unit(WI[side]), ctx=ctx)
+    test = ChiSquareTest(domain=SphericalDomain(), sample_func=sample, pdf_func=pdf,
+                         sample_dim=3)
+    assert test.run(), test.messages
+
+
+@pytest.mark.parametrize("case", SMOOTH)
+def test_sample_weight_is_eval_over_pdf_and_eval_pdf_agrees(case):
+    bsdf = _bsdf(**SMOOTH[case])
+    ctx, si = mi.BSDFContext(), _si(WI["front"])
+    bs, weight = bsdf.sample(ctx, si, *_samples())
+    smooth = mi.has_flag(bs.sampled_type, mi.BSDFFlags.Smooth)
+    value, pdf = bsdf.eval_pdf(ctx, si, bs.wo, smooth)
+    expected = dr.select(smooth & (pdf > 0), value / pdf, 0.0)
+    assert np.allclose(np.array(dr.select(smooth, weight, 0.0)), np.array(expected), rtol=1e-4,
+                       atol=1e-6)
+    assert np.allclose(np.array(dr.select(smooth, bs.pdf, 0.0)), np.array(pdf), rtol=1e-5)
+    assert np.allclose(np.array(value), np.array(bsdf.eval(ctx, si, bs.wo, smooth)))
+    assert np.allclose(np.array(pdf), np.array(bsdf.pdf(ctx, si, bs.wo, smooth)))
+
+
+def test_expected_weight_is_the_albedo():
+    """E[sample weight] = Kd + Ks + T + the highlight's albedo, with the
+    highlight's albedo integrated independently (uniform directions)."""
+    params = SMOOTH["every lobe"]
+    bsdf = _bsdf(**params)
+    ctx, si = mi.BSDFContext(), _si(WI["front"])
+    _, weight = bsdf.sample(ctx, si, *_samples())
+    w = np.array(weight)[0]
+    rng = np.random.default_rng(5)
+    wo = mi.warp.square_to_uniform_sphere(mi.Point2f(rng.random(N), rng.random(N)))
+    highlight = _bsdf(highlight_reflectance=params["highlight_reflectance"],
+                      exponent=params["exponent"])
+    h = np.array(highlight.eval(ctx, si, wo))[0] * 4 * math.pi
+    expected = (params["diffuse_reflectance"] + params["specular_reflectance"]
+                + params["specular_transmittance"] + h.mean())
+    sigma = math.sqrt(w.var() / N + h.var() / N)
+    assert abs(w.mean() - expected) < 5 * sigma, (w.mean(), expected, sigma)
+
+
+def test_mirror_reflects_with_weight_ks_from_either_side():
+    bsdf = _bsdf(specular_reflectance=0.7)
+    for wi in (WI["front"], WI["back"]):
+        si = _si(wi, 4)
+        bs, weight = bsdf.sample(mi.BSDFContext(), si, *_samples(4))
+        local = np.array(si.wi)
+        assert np.allclose(np.array(bs.wo), local * np.array([[-1], [-1], [1]]), atol=1e-6)
+        assert np.allclose(np.array(weight), 0.7) and np.all(np.array(bs.pdf) == 1.0)
+        assert np.all(np.array(bs.sampled_type) == int(mi.BSDFFlags.DeltaReflection))
+
+
+def test_transmission_goes_straight_through_or_refracts_by_snell():
+    straight = _bsdf(specular_transmittance=0.4)
+    si = _si(WI["front"], 4)
+    bs, weight = straight.sample(mi.BSDFContext(), si, *_samples(4))
+    assert np.allclose(np.array(bs.wo), -np.array(si.wi), atol=1e-6)
+    assert np.allclose(np.array(weight), 0.4)
+
+    glass = _bsdf(specular_transmittance=1.0, ior=1.5)
+    for wi, eta in ((WI["front"], 1.5), ((0.3, 0.2, -0.9), 1 / 1.5)):
+        si = _si(wi, 4)
+        bs, weight = glass.sample(mi.BSDFContext(), si, *_samples(4))
+        wi_l, wo_l = np.array(si.wi)[:, 0], np.array(bs.wo)[:, 0]
+        sin_i, sin_t = np.hypot(wi_l[0], wi_l[1]), np.hypot(wo_l[0], wo_l[1])
+        assert sin_i == pytest.approx(eta * sin_t, rel=1e-5)
+        assert np.sign(wo_l[2]) == -np.sign(wi_l[2])  # it crosses the surface
+        assert np.allclose(np.array(weight), 1.0)
+    # From inside at a grazing angle: total internal reflection, nothing.
+    bs, weight = glass.sample(mi.BSDFContext(), _si((0.9, 0.0, -0.2), 4), *_samples(4))
+    assert np.all(np.array(weight) == 0) and np.all(np.array(bs.pdf) == 0)
+
+
+def test_the_context_selects_lobes_with_their_full_weight():
+    """With one lobe allowed (by type or by component), it is sampled with
+    probability one, so a caller that splits lobes gets each one's full
+    weight."""
+    bsdf = _bsdf(**SMOOTH["every lobe"])
+    assert bsdf.component_count() == 4
+    si = _si(WI["front"], 8)
+    for flag, expected in ((mi.BSDFFlags.DeltaReflection, 0.2),
+                           (mi.BSDFFlags.DeltaTransmission, 0.3)):
+        ctx = mi.BSDFContext()
+        ctx.type_mask = +flag
+        bs, weight = bsdf.sample(ctx, si, *_samples(8))
+        assert np.allclose(np.array(weight), expected)
+        assert np.all(np.array(bs.sampled_type) == int(flag))
+    ctx = mi.BSDFContext()
+    ctx.component = 2  # the mirror: components are diffuse, highlight, mirror, transmission
+    bs, weight = bsdf.sample(ctx, si, *_samples(8))
+    assert np.allclose(np.array(weight), 0.2)
+    ctx.type_mask = +mi.BSDFFlags.Delta
+    assert np.all(np.array(bsdf.eval(ctx, si, mi.Vector3f(0, 0, 1))) == 0)
+
+
+def test_flags_list_only_the_lobes_present():
+    flags = _bsdf(diffuse_reflectance=0.5, specular_reflectance=0.5).flags()
+    assert mi.has_flag(flags, mi.BSDFFlags.DiffuseReflection)
+    assert mi.has_flag(flags, mi.BSDFFlags.DeltaReflection)
+    assert not mi.has_flag(flags, mi.BSDFFlags.Glossy)
+    assert not mi.has_flag(flags, mi.BSDFFlags.Transmission)
+
+
+@pytest.mark.parametrize("params, field", [({"exponent": 0.5}, "exponent"),
+                                           ({"exponent": float("nan")}, "exponent"),
+                                           ({"highlight": "cook"}, "highlight"),
+                                           ({"ior": 0.0}, "ior")])
+def test_bad_parameters_are_named(params, field):
+    with pytest.raises(Exception, match=field):
+        _bsdf(**params)
+
+
+def test_path_and_timebound_converge_alike_on_classic_materials(path_integrator):
+    """Every lobe under point lights and a spot, glass refracting: the
+    converged images of Mitsuba's path and of timebound agree."""
+    scene_dict = mirror_glass_scene()
+    scene_dict["mirror"]["bsdf"] = {"type": "classic", "diffuse_reflectance": 0.2,
+                                    "highlight_reflectance": 0.4, "exponent": 12.0,
+                                    "specular_reflectance": 0.5}
+    scene_dict["glass"]["bsdf"] = {"type": "classic", "diffuse_reflectance": 0.1,
+                                   "highlight_reflectance": 0.3, "exponent": 4.0,
+                                   "highlight": "blinn", "specular_transmittance": 0.8,
+                                   "ior": 1.5}
+    scene = mi.load_dict(scene_dict)
+    seeds, spp = range(8), 32
+    ours = per_seed_means(lambda s: timebound.render(scene, spp=spp, seed=s,
+                                                     max_depth=8).image, seeds)
+    theirs = per_seed_means(lambda s: mi.render(scene, integrator=path_integrator(8), spp=spp,
+                                                seed=1000 + s), seeds)
+    same, figures = compare_means(ours, theirs)
+    assert same, figures

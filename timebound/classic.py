@@ -1,0 +1,278 @@
+"""The classic shading model as a Mitsuba BSDF: ``<bsdf type="classic">``.
+
+The model of the Standard Procedural Databases, Tachyon and their peers is a
+sum of terms: a diffuse colour, a Phong (or Blinn) highlight of the lights, a
+perfect mirror and a transmitted ray. Here every term is one lobe of a proper
+BSDF, with ``eval``, ``sample`` and ``pdf`` consistent with each other, so
+that Mitsuba's ``path`` renders it (it is the reference) and the timebound
+integrator converges to the same image. ``import timebound`` registers it.
+
+Lobes, each weighted by a texture (or a colour, or a float):
+
+* ``diffuse_reflectance`` (``Kd * C``): Lambertian, ``Kd C / pi``;
+* ``highlight_reflectance`` (``H``) with ``exponent`` ``n`` (>= 1) and
+  ``highlight`` = ``"phong"`` (``cos`` of the angle between the mirror
+  direction and ``wo``) or ``"blinn"`` (``cos`` of the half vector's angle to
+  the normal): ``H cos^n / pi``. Lit by a point light of intensity
+  ``pi I``, it gives ``H cos^n N.L I``: the classic highlight, times the
+  cosine a BSDF must carry. Its albedo is at most ``2H / (n + 1)`` (Phong);
+  the highlight is not normalised, as in the classic model;
+* ``specular_reflectance`` (``Ks``): a perfect mirror, weight ``Ks``;
+* ``specular_transmittance`` (``T``): a transmitted ray, weight ``T``,
+  refracted by ``ior`` (relative to the outside; ``ior = 1``, the default,
+  goes straight through, as Tachyon's transparency does). No Fresnel term
+  and no ``1/eta^2`` radiance scaling: the classic ``T * trace(refracted)``.
+  Total internal reflection transmits nothing.
+
+The surface is two-sided: the reflection lobes reflect on the side the light
+comes from, and transmission crosses to the other. ``ambient`` (Tachyon's
+``Ka * C``) is no part of the BSDF: it is the flat term that the timebound
+integrator's ``style="whitted"`` adds at every hit (:func:`ambient`), and
+what a path tracer computes instead, by interreflection.
+
+Lobes are chosen in proportion to their weights' mean over the channels at
+the hit, among those that ``ctx.type_mask`` and ``ctx.component`` allow; a
+lobe that is zero everywhere is left out of the flags. ``sample`` of a
+smooth lobe returns the pdf of all enabled smooth lobes (one-sample MIS), as
+Mitsuba's ``plastic`` does. ``bs.eta`` is 1 even through refraction: without
+the ``1/eta^2`` scaling there is nothing for Russian roulette to undo.
+"""
+
+from __future__ import annotations
+
+import drjit as dr
+import mitsuba as mi
+
+HIGHLIGHTS = ("phong", "blinn")
+
+#: Component order of the lobes that are present.
+_LOBES = ("diffuse", "highlight", "mirror", "transmission")
+_LOBE_FLAGS = {
+    "diffuse": lambda: mi.BSDFFlags.DiffuseReflection,
+    "highlight": lambda: mi.BSDFFlags.GlossyReflection,
+    "mirror": lambda: mi.BSDFFlags.DeltaReflection,
+    "transmission": lambda: mi.BSDFFlags.DeltaTransmission,
+}
+
+
+class ClassicBSDF(mi.BSDF):
+    """Diffuse + highlight + mirror + transmission, two-sided."""
+
+    def __init__(self, props: mi.Properties):
+        super().__init__(props)
+        self.textures = {
+            "diffuse": props.get_texture("diffuse_reflectance", 0.5),
+            "highlight": props.get_texture("highlight_reflectance", 0.0),
+            "mirror": props.get_texture("specular_reflectance", 0.0),
+            "transmission": props.get_texture("specular_transmittance", 0.0),
+        }
+        self.ambient_texture = props.get_texture("ambient", 0.0)
+        self.exponent = float(props.get("exponent", 30.0))
+        self.highlight_model = str(props.get("highlight", "phong"))
+        self.ior = float(props.get("ior", 1.0))
+        if not self.exponent >= 1.0 or self.exponent == float("inf"):
+            raise ValueError(f"classic BSDF: exponent must be a finite number >= 1, "
+                             f"got {self.exponent!r}")
+        if self.highlight_model not in HIGHLIGHTS:
+            raise ValueError(f"classic BSDF: highlight must be one of {HIGHLIGHTS}, "
+                             f"got {self.highlight_model!r}")
+        if not 0.0 < self.ior < float("inf"):
+            raise ValueError(f"classic BSDF: ior must be a positive finite number, "
+                             f"got {self.ior!r}")
+        self.present = [lobe for lobe in _LOBES if self.textures[lobe].mean() > 0.0]
+        self.has_ambient = self.ambient_texture.mean() > 0.0
+        two_sided = mi.BSDFFlags.FrontSide | mi.BSDFFlags.BackSide
+        self.m_components = [_LOBE_FLAGS[lobe]() | two_sided for lobe in self.present]
+        flags = mi.BSDFFlags.Empty
+        for component in self.m_components:
+            flags |= component
+        self.m_flags = flags
+
+    # ---- lobe selection ----------------------------------------------------
+    def _enabled(self, ctx: mi.BSDFContext) -> dict:
+        """The present lobes that the context allows, by name."""
+        enabled = {}
+        for index, lobe in enumerate(self.present):
+            allowed = mi.has_flag(ctx.type_mask, _LOBE_FLAGS[lobe]())
+            if ctx.component != 0xFFFFFFFF:
+                allowed = allowed and ctx.component == index
+            if allowed:
+                enabled[lobe] = index
+        return enabled
+
+    def _probabilities(self, enabled: dict, si, active) -> dict:
+        """Selection probability of each enabled lobe at the hit."""
+        weights = {lobe: dr.maximum(dr.mean(self.textures[lobe].eval(si, active)), 0.0)
+                   for lobe in enabled}
+        total = mi.Float(0.0)
+        for w in weights.values():
+            total += w
+        inv = dr.select(total > 0.0, dr.rcp(total), 0.0)
+        return {lobe: w * inv for lobe, w in weights.items()}
+
+    # ---- smooth lobes --------------------------------------------------------
+    def _highlight(self, wi, wo):
+        """(cos^n value, pdf of wo) of the highlight lobe in the flipped frame."""
+        n = self.exponent
+        if self.highlight_model == "phong":
+            r = mi.Vector3f(-wi.x, -wi.y, wi.z)
+            cos_a = dr.dot(r, wo)
+            lobe = dr.power(dr.maximum(cos_a, 0.0), n)
+            pdf = (n + 1.0) * dr.inv_two_pi * lobe
+        else:
+            h = dr.normalize(wi + wo)
+            lobe = dr.power(dr.maximum(h.z, 0.0), n)
+            pdf = (n + 1.0) * dr.inv_two_pi * lobe / (4.0 * dr.maximum(dr.dot(wo, h), 1e-12))
+        return lobe, pdf
+
+    def _eval_pdf_smooth(self, enabled, prob, si, wi, wo, active):
+        """Sum of the enabled smooth lobes' f*cos, and their mixture pdf,
+        for flipped-frame directions (wi.z >= 0)."""
+        value = mi.Color3f(0.0)
+        pdf = mi.Float(0.0)
+        upper = active & (wo.z > 0.0) & (wi.z > 0.0)
+        if "diffuse" in enabled:
+            kd = self.textures["diffuse"].eval(si, upper)
+            value += kd * (dr.inv_pi * wo.z)
+            pdf += prob["diffuse"] * (dr.inv_pi * wo.z)
+        if "highlight" in enabled:
+            h = self.textures["highlight"].eval(si, upper)
+            lobe, lobe_pdf = self._highlight(wi, wo)
+            value += h * (dr.inv_pi * lobe * wo.z)
+            pdf += prob["highlight"] * lobe_pdf
+        return dr.select(upper, value, 0.0), dr.select(upper, pdf, 0.0)
+
+    @staticmethod
+    def _flipped(si, wo):
+        """wi and wo in the frame whose +z is on the side wi comes from."""
+        wi = mi.Vector3f(si.wi.x, si.wi.y, dr.abs(si.wi.z))
+        return wi, mi.Vector3f(wo.x, wo.y, dr.mulsign(wo.z, si.wi.z))
+
+    def eval(self, ctx, si, wo, active=True):
+        enabled = self._enabled(ctx)
+        if not ("diffuse" in enabled or "highlight" in enabled):
+            return mi.Color3f(0.0)
+        prob = self._probabilities(enabled, si, active)
+        wi_f, wo_f = self._flipped(si, wo)
+        return self._eval_pdf_smooth(enabled, prob, si, wi_f, wo_f, active)[0]
+
+    def pdf(self, ctx, si, wo, active=True):
+        enabled = self._enabled(ctx)
+        if not ("diffuse" in enabled or "highlight" in enabled):
+            return mi.Float(0.0)
+        prob = self._probabilities(enabled, si, active)
+        wi_f, wo_f = self._flipped(si, wo)
+        return self._eval_pdf_smooth(enabled, prob, si, wi_f, wo_f, active)[1]
+
+    def eval_pdf(self, ctx, si, wo, active=True):
+        enabled = self._enabled(ctx)
+        if not ("diffuse" in enabled or "highlight" in enabled):
+            return mi.Color3f(0.0), mi.Float(0.0)
+        prob = self._probabilities(enabled, si, active)
+        wi_f, wo_f = self._flipped(si, wo)
+        return self._eval_pdf_smooth(enabled, prob, si, wi_f, wo_f, active)
+
+    # ---- sampling ------------------------------------------------------------
+    def sample(self, ctx, si, sample1, sample2, active=True):
+        enabled = self._enabled(ctx)
+        bs = dr.zeros(mi.BSDFSample3f)
+        bs.eta = 1.0
+        if not enabled:
+            return bs, mi.Color3f(0.0)
+        prob = self._probabilities(enabled, si, active)
+        wi_f = mi.Vector3f(si.wi.x, si.wi.y, dr.abs(si.wi.z))
+        wo_f = mi.Vector3f(0.0, 0.0, 1.0)
+        weight = mi.Color3f(0.0)
+        pdf = mi.Float(0.0)
+        sampled_type = mi.UInt32(0)
+        component = mi.UInt32(0)
+        smooth = mi.Bool(False)
+        start = mi.Float(0.0)
+        for lobe, index in enabled.items():
+            chosen = active & (sample1 >= start) & (sample1 < start + prob[lobe])
+            start = start + prob[lobe]
+            if lobe == "diffuse":
+                wo_f[chosen] = mi.warp.square_to_cosine_hemisphere(sample2)
+                smooth |= chosen
+            elif lobe == "highlight":
+                wo_f[chosen] = self._sample_highlight(wi_f, sample2)
+                smooth |= chosen
+            elif lobe == "mirror":
+                wo_f[chosen] = mi.Vector3f(-wi_f.x, -wi_f.y, wi_f.z)
+                weight[chosen] = self.textures["mirror"].eval(si, chosen) / prob[lobe]
+                pdf[chosen] = prob[lobe]
+            else:
+                wo_t, ok = self._transmit(si, wi_f)
+                chosen &= ok
+                wo_f[chosen] = wo_t
+                weight[chosen] = self.textures["transmission"].eval(si, chosen) / prob[lobe]
+                pdf[chosen] = prob[lobe]
+            sampled_type[chosen] = mi.UInt32(+_LOBE_FLAGS[lobe]())
+            component[chosen] = index
+        if "diffuse" in enabled or "highlight" in enabled:
+            value, smooth_pdf = self._eval_pdf_smooth(enabled, prob, si, wi_f, wo_f, smooth)
+            smooth &= smooth_pdf > 0.0
+            weight[smooth] = value / smooth_pdf
+            pdf[smooth] = smooth_pdf
+        valid = active & (pdf > 0.0) & (wi_f.z > 0.0)
+        bs.wo = mi.Vector3f(wo_f.x, wo_f.y, dr.mulsign(wo_f.z, si.wi.z))
+        bs.pdf = dr.select(valid, pdf, 0.0)
+        bs.sampled_type = dr.select(valid, sampled_type, 0)
+        bs.sampled_component = component
+        return bs, dr.select(valid, weight, 0.0)
+
+    def _sample_highlight(self, wi, sample2):
+        """A direction from the highlight lobe (flipped frame)."""
+        cos_a = dr.power(sample2.x, 1.0 / (self.exponent + 1.0))
+        sin_a = dr.safe_sqrt(1.0 - dr.square(cos_a))
+        sin_p, cos_p = dr.sincos(dr.two_pi * sample2.y)
+        local = mi.Vector3f(sin_a * cos_p, sin_a * sin_p, cos_a)
+        if self.highlight_model == "phong":
+            return mi.Frame3f(mi.Vector3f(-wi.x, -wi.y, wi.z)).to_world(local)
+        return mi.reflect(wi, local)
+
+    def _transmit(self, si, wi):
+        """The transmitted direction in the flipped frame (it leaves through
+        -z), and whether there is one (none at total internal reflection).
+        ``si.wi.z > 0``: the ray comes from the normal's side, the outside,
+        and enters the medium."""
+        if self.ior == 1.0:
+            return -wi, mi.Bool(True)
+        eta = dr.select(si.wi.z > 0.0, self.ior, 1.0 / self.ior)
+        inv_eta = dr.rcp(eta)
+        cos_t2 = 1.0 - dr.square(inv_eta) * (1.0 - dr.square(wi.z))
+        cos_t = dr.safe_sqrt(cos_t2)
+        return mi.Vector3f(-wi.x * inv_eta, -wi.y * inv_eta, -cos_t), cos_t2 > 0.0
+
+    def traverse(self, callback):
+        for lobe, name in (("diffuse", "diffuse_reflectance"),
+                           ("highlight", "highlight_reflectance"),
+                           ("mirror", "specular_reflectance"),
+                           ("transmission", "specular_transmittance")):
+            callback.put(name, self.textures[lobe], mi.ParamFlags.Differentiable)
+
+    def to_string(self):
+        return (f"ClassicBSDF[lobes={self.present}, exponent={self.exponent}, "
+                f"highlight={self.highlight_model!r}, ior={self.ior}]")
+
+
+def ambient(bsdf: mi.BSDFPtr, si: mi.SurfaceInteraction3f, active) -> mi.Color3f:
+    """The flat ambient term of the classic BSDFs among ``bsdf`` (zero for
+    every other BSDF), for ``style="whitted"``."""
+    def term(self, si, active):
+        if isinstance(self, ClassicBSDF) and self.has_ambient:
+            return self.ambient_texture.eval(si, active)
+        return mi.Color3f(0.0)
+    return dr.dispatch(bsdf, term, si, active)
+
+
+def has_ambient(scene: mi.Scene) -> bool:
+    """Whether any shape of the scene has a classic BSDF with an ambient
+    term (only then does ``style="whitted"`` look it up)."""
+    return any(isinstance(shape.bsdf(), ClassicBSDF) and shape.bsdf().has_ambient
+               for shape in scene.shapes())
+
+
+def register() -> None:
+    """Register ``classic`` with Mitsuba for the current variant."""
+    mi.register_bsdf("classic", lambda props: ClassicBSDF(props))
