@@ -15,7 +15,7 @@ from ..options import RenderOptions
 
 #: Properties the plugin reads, with their defaults.
 PROPERTIES = ("budget", "max_depth", "rr_depth", "hide_emitters", "shadows", "policy",
-              "wave_size", "pool_capacity", "specialize", "reconstruct")
+              "wave_size", "pool_capacity", "specialize", "reconstruct", "style")
 
 
 def options_from_properties(props: mi.Properties) -> RenderOptions:
@@ -51,7 +51,7 @@ class TimeboundIntegrator(mi.SamplingIntegrator):
         o = self.options
         return (f"TimeboundIntegrator[budget={o.budget}, max_depth={o.max_depth}, "
                 f"rr_depth={o.rr_depth}, shadows={o.shadows}, policy={o.policy}, "
-                f"reconstruct={o.reconstruct}]")
+                f"reconstruct={o.reconstruct}, style={o.style}]")
 
 
 def register() -> None:

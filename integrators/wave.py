@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import drjit as dr
 import mitsuba as mi
 
+from .. import classic
 from .records import Records
 
 
@@ -43,6 +44,12 @@ class WaveSettings:
     #: ray can hit an emitter, and whether sampling an emitter can ever help.
     hit_emitters: bool = True
     sample_emitters: bool = True
+    #: ``style="whitted"``: light from the emitters at every hit, rays only
+    #: through delta lobes (mirror, transmission, null), no smooth
+    #: interreflection; and the classic BSDFs' flat ambient term at every
+    #: hit, where any classic BSDF has one.
+    whitted: bool = False
+    ambient: bool = False
 
 
 def mis_weight(pdf_a, pdf_b):
@@ -178,6 +185,9 @@ def run_wave(scene: mi.Scene, rec: Records, settings: WaveSettings, stats=None):
     # ---- Emitter sampling -------------------------------------------------
     ctx = mi.BSDFContext()
     bsdf = si.bsdf(ray)
+    if settings.ambient:
+        hit = shade & si.is_valid()
+        L[hit] = dr.fma(beta, classic.ambient(bsdf, si, hit), L)
     if stats is not None:
         stats.add_primary(pos, si, bsdf, alive & (depth == 0) & ~skip)
     em_sample = mi.Point2f(rng.next_float32(), rng.next_float32())  # drawn either way
@@ -192,10 +202,21 @@ def run_wave(scene: mi.Scene, rec: Records, settings: WaveSettings, stats=None):
 
     sample_1 = rng.next_float32()
     sample_2 = mi.Point2f(rng.next_float32(), rng.next_float32())
-    bsdf_val, bsdf_pdf, bs, bsdf_weight = bsdf.eval_pdf_sample(
-        ctx, si, wo, sample_1, sample_2, active_next)
+    if settings.whitted:
+        # Smooth lobes see light only by emitter sampling (no MIS: nothing
+        # else samples them); the path goes on through the delta lobes.
+        bsdf_val, bsdf_pdf = bsdf.eval_pdf(ctx, si, wo, active_em)
+        delta_ctx = mi.BSDFContext()
+        delta_ctx.type_mask = +mi.BSDFFlags.Delta
+        bs, bsdf_weight = bsdf.sample(delta_ctx, si, sample_1, sample_2, active_next)
+    else:
+        bsdf_val, bsdf_pdf, bs, bsdf_weight = bsdf.eval_pdf_sample(
+            ctx, si, wo, sample_1, sample_2, active_next)
     if settings.sample_emitters:
-        mis_em = dr.select(ds_em.delta, 1.0, mis_weight(ds_em.pdf, bsdf_pdf))
+        if settings.whitted:
+            mis_em = mi.Float(1.0)
+        else:
+            mis_em = dr.select(ds_em.delta, 1.0, mis_weight(ds_em.pdf, bsdf_pdf))
         c = dr.select(active_em, beta * bsdf_val * em_weight * mis_em, 0.0)
         shadow_ray = si.spawn_ray_to(ds_em.p)
 

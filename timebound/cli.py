@@ -33,13 +33,16 @@ def _add_render_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--reconstruct", default=None,
                    choices=["auto", "none", "fill", "filter", "oidn"],
                    help="how the samples become the image (default: auto)")
+    p.add_argument("--style", default=None, choices=["path", "whitted"],
+                   help="path (default: what Mitsuba's path converges to) or whitted "
+                        "(the classic look of Tachyon and the SPD renderers)")
     p.add_argument("--warmup", action="store_true",
                    help="compile the kernels before the clock starts")
 
 
 def _render_kwargs(args) -> dict:
     kwargs = {"budget": args.budget, "spp": args.spp, "seed": args.seed}
-    for name in ("policy", "shadows", "max_depth", "reconstruct"):
+    for name in ("policy", "shadows", "max_depth", "reconstruct", "style"):
         value = getattr(args, name)
         if value is not None:
             kwargs[name] = value

@@ -8,6 +8,7 @@ import math
 from dataclasses import dataclass, fields, replace
 
 SHADOW_MODES = ("deferred", "immediate")
+STYLES = ("path", "whitted")
 DEFAULT_POOL_CAPACITY = 1 << 19
 
 
@@ -23,6 +24,11 @@ class RenderOptions:
     the whole pool); ``pool_capacity`` bounds the number of ray records alive
     at once, and with it the memory. ``specialize``: let the analysis of the
     scene turn off work it cannot use (exact; see :mod:`timebound.analysis`).
+    ``style``: ``"path"`` (what Mitsuba's ``path`` converges to) or
+    ``"whitted"`` (the classic look: light from the emitters at every hit,
+    rays only through mirror and transmission, no diffuse interreflection,
+    plus the classic BSDF's ambient term; how Tachyon and the SPD renderers
+    draw their scenes).
     """
 
     budget: float | None = None
@@ -37,6 +43,7 @@ class RenderOptions:
     pool_capacity: int = DEFAULT_POOL_CAPACITY
     specialize: bool = True
     reconstruct: str = "auto"
+    style: str = "path"
 
     def __post_init__(self):
         _check_budget(self.budget)
@@ -52,6 +59,8 @@ class RenderOptions:
         if self.shadows not in SHADOW_MODES:
             raise ValueError(f"shadows: expected one of {', '.join(SHADOW_MODES)}, "
                              f"got {self.shadows!r}")
+        if self.style not in STYLES:
+            raise ValueError(f"style: expected one of {', '.join(STYLES)}, got {self.style!r}")
         from .reconstruct import METHODS
         if self.reconstruct not in METHODS:
             raise ValueError(f"reconstruct: expected one of {', '.join(METHODS)}, "

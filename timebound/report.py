@@ -42,6 +42,7 @@ class Report:
     spp: int = 0
     policy: str = ""
     shadows: str = ""
+    style: str = ""
     specializations: list = field(default_factory=list)
     cost_model: dict = field(default_factory=dict)
     develop_time: float = 0.0

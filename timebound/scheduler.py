@@ -24,7 +24,7 @@ from .analysis import analyze
 from .film import coverage
 from .planner import Planner, costs_of
 from .planner import cost as planner_cost
-from . import reconstruct
+from . import classic, reconstruct
 from .integrators.features import PixelStats
 from .integrators.records import Records
 from .integrators.wave import (CameraSetup, WaveSettings, run_wave, spawn_camera_records,
@@ -133,13 +133,15 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
                             hide_emitters=options.hide_emitters,
                             deferred=options.shadows == "deferred",
                             hit_emitters="no-emitter-hits" not in switches,
-                            sample_emitters="no-light-sampling" not in switches)
+                            sample_emitters="no-light-sampling" not in switches,
+                            whitted=options.style == "whitted",
+                            ambient=options.style == "whitted" and classic.has_ambient(scene))
     capacity = options.pool_capacity
     largest_wave = min(options.wave_size or capacity, capacity)
     pool = Pool.acquire(capacity)
     report = Report(budget=budget, width=width, height=height, spp=spp,
                     samples_planned=total, policy=getattr(policy, "name", type(policy).__name__),
-                    shadows=options.shadows, specializations=switches)
+                    shadows=options.shadows, style=options.style, specializations=switches)
 
     def costs(kind):
         return planner_cost(id(scene), kind)
