@@ -15,7 +15,8 @@ from ..options import RenderOptions
 
 #: Properties the plugin reads, with their defaults.
 PROPERTIES = ("budget", "max_depth", "rr_depth", "hide_emitters", "shadows", "policy",
-              "wave_size", "pool_capacity", "specialize", "reconstruct", "style")
+              "wave_size", "pool_capacity", "specialize", "reconstruct", "style",
+              "background")
 
 
 def options_from_properties(props: mi.Properties) -> RenderOptions:

@@ -50,6 +50,9 @@ class WaveSettings:
     #: hit, where any classic BSDF has one.
     whitted: bool = False
     ambient: bool = False
+    #: What a ray that misses everything returns in the whitted style (RGB),
+    #: or None.
+    background: tuple | None = None
 
 
 def mis_weight(pdf_a, pdf_b):
@@ -177,6 +180,11 @@ def run_wave(scene: mi.Scene, rec: Records, settings: WaveSettings, stats=None):
         em_pdf = dr.select(prev_delta, 0.0, em_pdf)
         emitted = ds.emitter.eval(si, shade & (prev_pdf > 0))
         L[shade] = dr.fma(beta, emitted * mis_weight(prev_pdf, em_pdf), L)
+
+    if settings.background is not None:
+        missed = shade & ~si.is_valid()
+        L[missed] = dr.fma(beta, mi.Color3f(settings.background), L)
+        valid |= missed
 
     active_next = shade & (depth + 1 < max_depth) & si.is_valid()
     if settings.hit_emitters and not settings.hide_emitters:

@@ -97,3 +97,28 @@ def test_style_is_validated_everywhere():
         timebound.render(scene, spp=1, style="raytrace")
     integrator = mi.load_dict({"type": "timebound", "style": "whitted"})
     assert "style=whitted" in str(integrator)
+
+
+def test_background_is_what_whitted_misses_return():
+    """An empty view returns the background; a mirror shows it at its
+    weight. Only the whitted style takes a background."""
+    scene = mi.load_dict({
+        "type": "scene",
+        "sensor": {"type": "orthographic",
+                   "to_world": mi.ScalarTransform4f().look_at(origin=[0, 0, 5], target=[0, 0, 0],
+                                                                up=[0, 1, 0]),
+                   "film": {"type": "hdrfilm", "width": 8, "height": 8,
+                            "rfilter": {"type": "box"}}},
+        "mirror": {"type": "rectangle", "to_world": mi.ScalarTransform4f().scale(0.5),
+                   "bsdf": {"type": "classic", "diffuse_reflectance": 0.0,
+                            "specular_reflectance": 0.25}},
+    })
+    background = (0.2, 0.4, 0.8)
+    image = timebound.render(scene, spp=4, style="whitted", background=background,
+                             reconstruct="none").image
+    assert np.allclose(image[0, 0], background) and np.allclose(image[4, 4],
+                                                                np.multiply(background, 0.25))
+    with pytest.raises(ValueError, match="background: only the whitted style"):
+        timebound.render(scene, spp=1, background=background)
+    with pytest.raises(ValueError, match="three finite numbers"):
+        timebound.render(scene, spp=1, style="whitted", background=(1, float("nan"), 0))

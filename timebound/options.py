@@ -28,7 +28,10 @@ class RenderOptions:
     ``"whitted"`` (the classic look: light from the emitters at every hit,
     rays only through mirror and transmission, no diffuse interreflection,
     plus the classic BSDF's ambient term; how Tachyon and the SPD renderers
-    draw their scenes).
+    draw their scenes). ``background``: an RGB colour that rays missing
+    everything return in the ``whitted`` style (Tachyon's and NFF's
+    ``BACKGROUND``; it lights nothing), on top of any environment emitter;
+    ``None``: none.
     """
 
     budget: float | None = None
@@ -44,6 +47,7 @@ class RenderOptions:
     specialize: bool = True
     reconstruct: str = "auto"
     style: str = "path"
+    background: tuple | None = None
 
     def __post_init__(self):
         _check_budget(self.budget)
@@ -61,6 +65,10 @@ class RenderOptions:
                              f"got {self.shadows!r}")
         if self.style not in STYLES:
             raise ValueError(f"style: expected one of {', '.join(STYLES)}, got {self.style!r}")
+        object.__setattr__(self, "background", _colour("background", self.background))
+        if self.background is not None and self.style != "whitted":
+            raise ValueError("background: only the whitted style has a background (a path "
+                             "tracer's misses see the scene's environment emitter)")
         from .reconstruct import METHODS
         if self.reconstruct not in METHODS:
             raise ValueError(f"reconstruct: expected one of {', '.join(METHODS)}, "
@@ -97,3 +105,18 @@ def _check_int(name, value, minimum, optional=False):
         raise ValueError(f"{name}: expected an integer >= {minimum}, got {value!r}")
     if value < minimum:
         raise ValueError(f"{name}: expected an integer >= {minimum}, got {value!r}")
+
+
+def _colour(name, value):
+    """None, or three finite numbers >= 0 as a tuple of floats (from a
+    sequence or a Mitsuba colour)."""
+    if value is None:
+        return None
+    try:
+        rgb = tuple(float(c) for c in value)
+    except (TypeError, ValueError):
+        rgb = ()
+    if len(rgb) != 3 or not all(math.isfinite(c) and c >= 0 for c in rgb):
+        raise ValueError(f"{name}: expected an RGB colour of three finite numbers >= 0, "
+                         f"got {value!r}")
+    return rgb

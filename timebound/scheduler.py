@@ -135,7 +135,8 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
                             hit_emitters="no-emitter-hits" not in switches,
                             sample_emitters="no-light-sampling" not in switches,
                             whitted=options.style == "whitted",
-                            ambient=options.style == "whitted" and classic.has_ambient(scene))
+                            ambient=options.style == "whitted" and classic.has_ambient(scene),
+                            background=options.background)
     capacity = options.pool_capacity
     largest_wave = min(options.wave_size or capacity, capacity)
     pool = Pool.acquire(capacity)
