@@ -71,16 +71,23 @@ def save_image(image: np.ndarray, path) -> None:
 def load(scene) -> mi.Scene:
     """An ``mi.Scene`` from a Mitsuba XML file, another renderer's scene file
     (``.nff``, ``.dat``, ``.ac``; see :mod:`timebound.scenes`), a scene dict, or a scene."""
+    return load_with_info(scene)[0]
+
+
+def load_with_info(scene):
+    """``(mi.Scene, info)``: :func:`load`, and for another renderer's file
+    what its reader learnt that the scene cannot hold (background, ray
+    depth; :func:`timebound.scenes.to_dict_with_info`), else None."""
     if isinstance(scene, mi.Scene):
-        return scene
+        return scene, None
     if isinstance(scene, dict):
-        return _unwrap_option_errors(mi.load_dict, scene)
+        return _unwrap_option_errors(mi.load_dict, scene), None
     if isinstance(scene, (str, os.PathLike)):
         path = Path(scene)
         if not path.exists():
             raise FileNotFoundError(f"{path}: no such scene file")
         if path.suffix.lower() == ".xml":
-            return _unwrap_option_errors(mi.load_file, str(path))
+            return _unwrap_option_errors(mi.load_file, str(path)), None
         from .scenes import READERS, to_dict_with_info
         if path.suffix.lower() in READERS:
             scene, info = to_dict_with_info(path)
@@ -89,7 +96,7 @@ def load(scene) -> mi.Scene:
             # mi.render, and timebound.render takes its max_depth.
             scene.setdefault("integrator", {"type": "path",
                                             "max_depth": getattr(info, "max_depth", -1)})
-            return mi.load_dict(scene)
+            return mi.load_dict(scene), info
         raise ValueError(f"{path}: unsupported scene format {path.suffix!r} (expected .xml "
                          f"or {', '.join(sorted(READERS))})")
     raise TypeError(f"expected an mi.Scene, a scene dict or a file path, got "

@@ -51,8 +51,10 @@ def _render_kwargs(args) -> dict:
 
 def cmd_render(args) -> int:
     import timebound
-    scene = timebound.load(args.scene)
+    scene, info = timebound.api.load_with_info(args.scene)
     kwargs = _render_kwargs(args)
+    if kwargs.get("style") == "whitted" and getattr(info, "background", None) is not None:
+        kwargs["background"] = tuple(info.background)   # the file's BACKGROUND
     if args.warmup:
         timebound.warmup(scene, **{k: v for k, v in kwargs.items() if k not in ("budget", "spp", "seed")})
     update, close = _progress_bar(not args.quiet and sys.stderr.isatty())
@@ -69,6 +71,14 @@ def cmd_render(args) -> int:
     return 130 if result.report.interrupted else 0
 
 
+def cmd_convert(args) -> int:
+    from .scenes.mitsuba_xml import convert
+    out = convert(args.scene, args.output, portable=not args.classic)
+    print(f"{out}: written (render it with mi.load_file"
+          f"{'; needs import timebound for the classic BSDF' if args.classic else ''})")
+    return 0
+
+
 def cmd_demo(args) -> int:
     from .demo import run_demo
     return run_demo(Path(args.output), budget=args.budget)
@@ -79,12 +89,21 @@ def main(argv=None) -> int:
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("render", help="render a scene under a deadline")
-    p.add_argument("scene", help="scene file (Mitsuba .xml)")
+    p.add_argument("scene", help="scene file (Mitsuba .xml, .nff, .dat or .ac)")
     p.add_argument("-o", "--output", default="out.exr", help="image file: .exr or .png")
     p.add_argument("--report", default=None, help="write the render report as JSON here")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     _add_render_options(p)
     p.set_defaults(run=cmd_render)
+
+    p = sub.add_parser("convert", help="write a scene file of another renderer (.nff, .dat, "
+                                       ".ac) as Mitsuba XML, meshes as PLY beside it")
+    p.add_argument("scene", help="scene file: .nff, .dat or .ac")
+    p.add_argument("output", help="the Mitsuba XML file to write")
+    p.add_argument("--classic", action="store_true",
+                   help="keep the classic BSDF (highlights, ambient; rendering the file then "
+                        "needs import timebound) instead of Mitsuba's own plugins")
+    p.set_defaults(run=cmd_convert)
 
     p = sub.add_parser("demo", help="render a shipped scene under a deadline and compare "
                                     "with Mitsuba's path at equal time")

@@ -711,10 +711,13 @@ def read_ac3d(path: str | os.PathLike, **options) -> dict:
 
 
 def read_ac3d_with_info(path: str | os.PathLike, *,
-                        resolution: tuple[int, int] = DEFAULT_RESOLUTION) -> tuple[dict, Ac3dInfo]:
+                        resolution: tuple[int, int] = DEFAULT_RESOLUTION,
+                        load=mi.load_dict) -> tuple[dict, Ac3dInfo]:
     """``(scene_dict, info)`` for an AC3D ``.ac`` file.
 
     ``resolution``: (width, height) of the made-up camera's film.
+    ``load`` makes each BSDF and emitter from its dict (``mi.load_dict``;
+    ``timebound convert`` passes one that remembers the dicts).
 
     Raises :class:`SceneFormatError` (file:line: what was expected) for a
     file that is not valid AC3D, and ``OSError`` if it cannot be read.
@@ -751,11 +754,10 @@ def read_ac3d_with_info(path: str | os.PathLike, *,
             continue
         material = parser.materials[m] if parser.materials else _Material("", *DEFAULT_MATERIAL)
         if (m, two_sided) not in bsdfs:
-            bsdfs[m, two_sided] = mi.load_dict(material_to_bsdf(material.rgb, material.trans,
-                                                                two_sided))
+            bsdfs[m, two_sided] = load(material_to_bsdf(material.rgb, material.trans, two_sided))
         emitter = None
         if any(c > 0 for c in material.emis):
-            emitter = mi.load_dict({"type": "area", "radiance": {
+            emitter = load({"type": "area", "radiance": {
                 "type": "rgb", "value": [max(float(c), 0.0) for c in material.emis]}})
             emitters += 1
         name = f"mesh_{m}" + ("" if two_sided else "_onesided")

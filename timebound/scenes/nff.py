@@ -863,10 +863,12 @@ def read_nff(path: str | os.PathLike, *, cone_segments: int = CONE_SEGMENTS,
 
 
 def read_nff_with_info(path: str | os.PathLike, *, cone_segments: int = CONE_SEGMENTS,
-                       portable: bool = False) -> tuple[dict, NffInfo]:
+                       portable: bool = False, load=mi.load_dict) -> tuple[dict, NffInfo]:
     """``(scene_dict, info)`` for an NFF file; materials are ``classic``
     BSDFs, or Mitsuba's own plugins with ``portable=True``
     (:func:`material_to_bsdf`).
+    ``load`` makes each BSDF and emitter from its dict (``mi.load_dict``;
+    ``timebound convert`` passes one that remembers the dicts).
 
     Raises :class:`SceneFormatError` (file:line: what was expected) for a
     file that is not valid NFF, and ``OSError`` if it cannot be read. Warns
@@ -878,7 +880,7 @@ def read_nff_with_info(path: str | os.PathLike, *, cone_segments: int = CONE_SEG
     parser = _Parser(path, text).parse()
     # All geometry first, in numpy: nothing Mitsuba is made for a bad file.
     materials, dropped = _geometry(parser, cone_segments)
-    scene, triangles, meshes = _scene_dict(parser, materials, portable)
+    scene, triangles, meshes = _scene_dict(parser, materials, portable, load)
 
     total_dropped = sum(dropped.values())
     if total_dropped:
@@ -913,7 +915,8 @@ def _geometry(parser: _Parser, cone_segments: int) -> tuple[list, dict[str, int]
     return materials, dropped
 
 
-def _scene_dict(parser: _Parser, materials: list, portable: bool) -> tuple[dict, int, int]:
+def _scene_dict(parser: _Parser, materials: list, portable: bool,
+                load) -> tuple[dict, int, int]:
     """The Mitsuba scene dict (sensor, lights, one mesh per material, one
     sphere shape per sphere), its triangle count and its mesh count."""
     view = parser.view
@@ -930,7 +933,7 @@ def _scene_dict(parser: _Parser, materials: list, portable: bool) -> tuple[dict,
         if mesh is None and len(spheres) == 0:
             continue
         # One BSDF object per material, shared by its mesh and its spheres.
-        bsdf = mi.load_dict(material_to_bsdf(material[0:3], *material[3:8], portable=portable))
+        bsdf = load(material_to_bsdf(material[0:3], *material[3:8], portable=portable))
         if mesh is not None:
             scene[f"mesh_{m}"] = _make_mesh(f"mesh_{m}", *mesh, bsdf)
             triangles += len(mesh[1])

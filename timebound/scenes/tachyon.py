@@ -1495,7 +1495,7 @@ _SPHERE_UV_FRAME = [[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, -1.0, 0.0], [0.0, 1.0, 0.0,
 
 
 def _scene_dict(parser: _Parser, materials: list, bounds, size: float,
-                portable: bool) -> tuple[dict, dict]:
+                portable: bool, load) -> tuple[dict, dict]:
     cam = parser.camera
     width, height = parser.resolution
     centre = np.asarray(cam.center, dtype=np.float64)
@@ -1559,9 +1559,8 @@ def _scene_dict(parser: _Parser, materials: list, bounds, size: float,
             continue
         factory = _texture_factory(texture, parser.images)
         phong = (texture.phong, texture.phong_size, texture.phong_type)
-        bsdf = mi.load_dict(material_to_bsdf(texture.color, texture.diffuse, texture.specular,
-                                             texture.opacity, factory, phong, texture.ambient,
-                                             portable))
+        bsdf = load(material_to_bsdf(texture.color, texture.diffuse, texture.specular,
+                                     texture.opacity, factory, phong, texture.ambient, portable))
         if mesh is not None:
             positions, faces, normals, texcoords = mesh
             scene[f"mesh_{m}"] = nff._make_mesh(f"mesh_{m}", positions, faces, normals, bsdf,
@@ -1595,10 +1594,13 @@ def read_tachyon(path: str | os.PathLike, *, segments: int = SEGMENTS,
 
 
 def read_tachyon_with_info(path: str | os.PathLike, *, segments: int = SEGMENTS,
-                           portable: bool = False) -> tuple[dict, TachyonInfo]:
+                           portable: bool = False,
+                           load=mi.load_dict) -> tuple[dict, TachyonInfo]:
     """``(scene_dict, info)`` for a Tachyon ``.dat`` file; materials are
     ``classic`` BSDFs, or Mitsuba's own plugins with ``portable=True``
     (:func:`material_to_bsdf`).
+    ``load`` makes each BSDF and emitter from its dict (``mi.load_dict``;
+    ``timebound convert`` passes one that remembers the dicts).
 
     Raises :class:`SceneFormatError` (file:line: what was expected) for a
     file that is not valid Tachyon input (a missing or unreadable image map
@@ -1620,7 +1622,7 @@ def read_tachyon_with_info(path: str | os.PathLike, *, segments: int = SEGMENTS,
         points += [bounds[0], bounds[1]]
     size = float(np.linalg.norm(np.max(points, axis=0) - np.min(points, axis=0))) or 1.0
     materials, dropped = _geometry(parser, segments, PLANE_SCALE * size)
-    scene, stats = _scene_dict(parser, materials, bounds, size, portable)
+    scene, stats = _scene_dict(parser, materials, bounds, size, portable, load)
 
     for message, lines in parser.notes.values():
         warnings.warn(unsupported_note(path, message, lines), stacklevel=2)
