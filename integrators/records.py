@@ -48,22 +48,46 @@ class Records:
         for name, value in fields.items():
             setattr(self, name, value)
 
-    @staticmethod
-    def empty(capacity: int) -> "Records":
+    @classmethod
+    def empty(cls, capacity: int) -> "Records":
         """A pool of free slots: no path alive, no shadow pending. Held in
         memory (not as literal zeros), so that the first wave compiles to the
         same kernel as every later one."""
-        records = dr.zeros(Records, capacity)
+        records = dr.zeros(cls, capacity)
         dr.make_opaque(records)
         return records
 
     def fields(self) -> dict:
-        return {name: getattr(self, name) for name in Records.DRJIT_STRUCT}
+        return {name: getattr(self, name) for name in type(self).DRJIT_STRUCT}
+
+    @classmethod
+    def slot_bytes(cls) -> int:
+        """Bytes one slot occupies (booleans count as one byte)."""
+        return sum({mi.Point3f: 12, mi.Vector3f: 12, mi.Color3f: 12, mi.Point2f: 8,
+                    mi.Float: 4, mi.UInt32: 4, mi.UInt64: 8, mi.Bool: 1}[t]
+                   for t in cls.DRJIT_STRUCT.values())
 
 
-#: Bytes one slot occupies (booleans count as one byte).
-SLOT_BYTES = sum(
-    {mi.Point3f: 12, mi.Vector3f: 12, mi.Color3f: 12, mi.Point2f: 8, mi.Float: 4,
-     mi.UInt32: 4, mi.UInt64: 8, mi.Bool: 1}[t]
-    for t in Records.DRJIT_STRUCT.values()
-)
+class SplitRecords(Records):
+    """Records with room for one pending branch (``split_delta``): the ray,
+    throughput, relative index and depth of a child that waits for its
+    path to end (:mod:`timebound.integrators.split`)."""
+
+    DRJIT_STRUCT = {
+        **Records.DRJIT_STRUCT,
+        "b_o": mi.Point3f,
+        "b_d": mi.Vector3f,
+        "b_beta": mi.Color3f,
+        "b_eta": mi.Float,
+        "b_depth": mi.UInt32,
+        "b_pending": mi.Bool,
+    }
+
+
+def record_type(split_delta: bool) -> type:
+    """The record of a render: with a branch slot where it splits."""
+    return SplitRecords if split_delta else Records
+
+
+#: Bytes one slot occupies without a branch slot.
+SLOT_BYTES = Records.slot_bytes()

@@ -17,7 +17,13 @@ splatted over the lanes that ended. The bounce, per lane, in order:
      and a shadow ray queued (deferred) or tested at once (immediate);
   3. the BSDF is sampled and Russian roulette applied as in ``path``;
   4. a path that ends here tests its last shadow ray now; its radiance is
-     splatted with sample weight one and its slot becomes free.
+     splatted with sample weight one and its slot becomes free (with
+     ``split_delta``, unless a child waits in its branch slot: the path
+     takes it up instead, :mod:`timebound.integrators.split`).
+
+``style="whitted"`` changes steps 2 and 3: no MIS (the smooth lobes see light
+only by emitter sampling), the BSDF sampled through its delta lobes only,
+the classic BSDF's ambient term and the background added at hits and misses.
 """
 
 from __future__ import annotations
@@ -29,7 +35,8 @@ import drjit as dr
 import mitsuba as mi
 
 from .. import classic
-from .records import Records
+from . import split
+from .records import Records, record_type
 
 
 @dataclass(frozen=True)
@@ -53,6 +60,8 @@ class WaveSettings:
     #: What a ray that misses everything returns in the whitted style (RGB),
     #: or None.
     background: tuple | None = None
+    #: Trace both the mirror and the transmitted child (integrators.split).
+    split_delta: bool = False
 
 
 def mis_weight(pdf_a, pdf_b):
@@ -117,7 +126,12 @@ def spawn_camera_records(scene: mi.Scene, camera: CameraSetup, pixel: mi.UInt32,
     ray, ray_weight, pos, rng = camera.spawn(pixel, sample)
     n = dr.width(rank)
     has_env = scene.environment() is not None
-    return Records(
+    branch = {}
+    if settings.split_delta:
+        branch = dict(b_o=dr.zeros(mi.Point3f, n), b_d=dr.zeros(mi.Vector3f, n),
+                      b_beta=dr.zeros(mi.Color3f, n), b_eta=dr.full(mi.Float, 1.0, n),
+                      b_depth=dr.zeros(mi.UInt32, n), b_pending=dr.zeros(mi.Bool, n))
+    return record_type(settings.split_delta)(
         o=ray.o, d=ray.d, beta=ray_weight, L=dr.zeros(mi.Color3f, n),
         eta=dr.full(mi.Float, 1.0, n), depth=dr.zeros(mi.UInt32, n), pos=pos, rank=rank,
         prev_p=dr.zeros(mi.Point3f, n), prev_pdf=dr.full(mi.Float, 1.0, n),
@@ -126,7 +140,7 @@ def spawn_camera_records(scene: mi.Scene, camera: CameraSetup, pixel: mi.UInt32,
         rng_state=rng.state, rng_inc=rng.inc, alive=dr.full(mi.Bool, True, n),
         s_o=dr.zeros(mi.Point3f, n), s_d=dr.zeros(mi.Vector3f, n),
         s_tmax=dr.zeros(mi.Float, n), s_c=dr.zeros(mi.Color3f, n),
-        s_pending=dr.zeros(mi.Bool, n))
+        s_pending=dr.zeros(mi.Bool, n), **branch)
 
 
 def splat_paths(block: mi.ImageBlock, rec: Records, active=True, stats=None) -> None:
@@ -210,7 +224,16 @@ def run_wave(scene: mi.Scene, rec: Records, settings: WaveSettings, stats=None):
 
     sample_1 = rng.next_float32()
     sample_2 = mi.Point2f(rng.next_float32(), rng.next_float32())
-    if settings.whitted:
+    if settings.split_delta:
+        q = split.smooth_share(bsdf, settings.whitted)
+        if settings.whitted:
+            bsdf_val, bsdf_pdf = bsdf.eval_pdf(ctx, si, wo, active_em)
+        else:
+            bsdf_val, bsdf_pdf = split.mis_pdf(bsdf, si, wo, q, active_em)
+        children = split.sample_children(bsdf, si, rng.next_float32(), sample_1, sample_2, q,
+                                         ~rec.b_pending, active_next)
+        bs, bsdf_weight = children.bs, children.weight
+    elif settings.whitted:
         # Smooth lobes see light only by emitter sampling (no MIS: nothing
         # else samples them); the path goes on through the delta lobes.
         bsdf_val, bsdf_pdf = bsdf.eval_pdf(ctx, si, wo, active_em)
@@ -257,13 +280,27 @@ def run_wave(scene: mi.Scene, rec: Records, settings: WaveSettings, stats=None):
         shadow_ray, c, new_pending = mi.Ray3f(rec.s_o, rec.s_d, rec.s_tmax), rec.s_c, pending
 
     finished = alive & ~(continues | skip)
+    if settings.split_delta:
+        # Push the waiting child; a path that ends takes up its branch.
+        push = children.push & continues
+        branch_d = si.to_world(children.branch_wo)
+        branch_beta = beta * children.branch_weight
+        push &= dr.isfinite(dr.max(branch_beta))
+        b_o = dr.select(push, si.spawn_ray(branch_d).o, rec.b_o)
+        b_d = dr.select(push, branch_d, rec.b_d)
+        b_beta = dr.select(push, branch_beta, rec.b_beta)
+        b_eta = dr.select(push, eta * children.branch_eta, rec.b_eta)
+        b_depth = dr.select(push, depth_next, rec.b_depth)
+        popped = finished & rec.b_pending
+        b_pending = (rec.b_pending | push) & ~popped
+        finished &= ~popped
     # Guard: radiance that is NaN or infinite is dropped with its path; counted.
     spoiled = alive & ~dr.isfinite(dr.max(L))
     L[spoiled] = 0.0
     counts = mi.Vector3u(shadows, mi.UInt32(broken), mi.UInt32(spoiled))
 
     # ---- Next records -------------------------------------------------------
-    out = Records(
+    out = record_type(settings.split_delta)(
         o=dr.select(skip, si.spawn_ray(d).o, next_ray.o),
         d=dr.select(skip, d, next_ray.d),
         beta=dr.select(skip, beta, beta_next),
@@ -291,6 +328,18 @@ def run_wave(scene: mi.Scene, rec: Records, settings: WaveSettings, stats=None):
         # so that a wave in place neither reads nor writes them.
         out.s_o, out.s_d, out.s_tmax, out.s_c = rec.s_o, rec.s_d, rec.s_tmax, rec.s_c
         out.s_pending = rec.s_pending
+    if settings.split_delta:
+        # A delta child: its MIS state is that of a delta bounce.
+        out.o, out.d = dr.select(popped, b_o, out.o), dr.select(popped, b_d, out.d)
+        out.beta = dr.select(popped, b_beta, out.beta)
+        out.eta = dr.select(popped, b_eta, out.eta)
+        out.depth = dr.select(popped, b_depth, out.depth)
+        out.prev_p = dr.select(popped, b_o, out.prev_p)
+        out.prev_pdf = dr.select(popped, 1.0, out.prev_pdf)
+        out.prev_delta = out.prev_delta | popped
+        out.alive = out.alive | popped
+        out.b_o, out.b_d, out.b_beta, out.b_eta = b_o, b_d, b_beta, b_eta
+        out.b_depth, out.b_pending = b_depth, b_pending
     return out, counts, finished
 
 

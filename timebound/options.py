@@ -31,7 +31,9 @@ class RenderOptions:
     draw their scenes). ``background``: an RGB colour that rays missing
     everything return in the ``whitted`` style (Tachyon's and NFF's
     ``BACKGROUND``; it lights nothing), on top of any environment emitter;
-    ``None``: none.
+    ``None``: none. ``split_delta``: at a hit, trace both the mirror and the
+    transmitted child instead of one at random (the same image, less noise
+    where mirrors and glass meet; :mod:`timebound.integrators.split`).
     """
 
     budget: float | None = None
@@ -48,6 +50,7 @@ class RenderOptions:
     reconstruct: str = "auto"
     style: str = "path"
     background: tuple | None = None
+    split_delta: bool = False
 
     def __post_init__(self):
         _check_budget(self.budget)
@@ -57,7 +60,7 @@ class RenderOptions:
         _check_int("seed", self.seed, minimum=0)
         _check_int("max_depth", self.max_depth, minimum=-1)
         _check_int("rr_depth", self.rr_depth, minimum=1)
-        for name in ("hide_emitters", "specialize"):
+        for name in ("hide_emitters", "specialize", "split_delta"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name}: expected true or false, got {getattr(self, name)!r}")
         if self.shadows not in SHADOW_MODES:

@@ -42,8 +42,9 @@ class WaveResult:
 class Pool:
     _spare: "Pool | None" = None
 
-    def __init__(self, capacity: int):
+    def __init__(self, capacity: int, record: type = Records):
         self.capacity = int(capacity)
+        self.record = record
         self._records = None
         self.n_alive = 0
 
@@ -52,7 +53,7 @@ class Pool:
         """The slots, allocated on first use (a render of whole-path waves
         never needs them)."""
         if self._records is None:
-            self._records = Records.empty(self.capacity)
+            self._records = self.record.empty(self.capacity)
         return self._records
 
     @records.setter
@@ -60,14 +61,14 @@ class Pool:
         self._records = value
 
     @classmethod
-    def acquire(cls, capacity: int) -> "Pool":
-        """An empty pool, reusing the last one's memory when the capacity
-        matches (allocating 500K slots costs several milliseconds, which a
-        20 ms budget cannot spare)."""
+    def acquire(cls, capacity: int, record: type = Records) -> "Pool":
+        """An empty pool of ``record`` slots, reusing the last one's memory
+        when it matches (allocating 500K slots costs several milliseconds,
+        which a 20 ms budget cannot spare)."""
         pool = cls._spare
-        if pool is None or pool.capacity != capacity:
+        if pool is None or pool.capacity != capacity or pool.record is not record:
             cls._spare = None
-            return cls(capacity)
+            return cls(capacity, record)
         cls._spare = None
         if pool._records is None:
             return pool
@@ -96,7 +97,7 @@ class Pool:
         if len(slots) == 0:
             return 0
         index = mi.UInt32(np.ascontiguousarray(slots, np.uint32))
-        L, pending = run_shadow_wave(scene, dr.gather(Records, self.records, index))
+        L, pending = run_shadow_wave(scene, dr.gather(self.record, self.records, index))
         dr.eval(L, pending)
         dr.scatter(self.records.L, L, index)
         dr.scatter(self.records.s_pending, pending, index)
@@ -126,7 +127,7 @@ class Pool:
         index = mi.UInt32(slots32)
         if lanes > n_existing:
             self._spawn(stages, mi.UInt32(slots32[n_existing:]), next_rank, lanes - n_existing)
-        out, counts, finished = stages.bounce(dr.gather(Records, self.records, index))
+        out, counts, finished = stages.bounce(dr.gather(self.record, self.records, index))
         dr.eval(out, counts, finished)
         # The gathered records are gone by now: nothing else refers to the
         # pool's arrays, so the scatter writes in place instead of copying them.
@@ -165,7 +166,7 @@ class Pool:
         done = dr.compress(finished)
         n_finished = dr.width(done)
         if n_finished:
-            stages.splat(dr.gather(Records, out, done))
+            stages.splat(dr.gather(self.record, out, done))
         shadow, broken, spoiled = _totals(counts)
         self.n_alive = self.n_alive + n_new - n_finished
         return WaveResult(lanes=lanes, camera=n_new, bounce=n_bounce, shadow=shadow,

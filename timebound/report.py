@@ -43,6 +43,7 @@ class Report:
     policy: str = ""
     shadows: str = ""
     style: str = ""
+    split_delta: bool = False
     specializations: list = field(default_factory=list)
     cost_model: dict = field(default_factory=dict)
     develop_time: float = 0.0

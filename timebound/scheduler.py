@@ -26,7 +26,7 @@ from .planner import Planner, costs_of
 from .planner import cost as planner_cost
 from . import classic, reconstruct
 from .integrators.features import PixelStats
-from .integrators.records import Records
+from .integrators.records import Records, record_type
 from .integrators.wave import (CameraSetup, WaveSettings, run_wave, spawn_camera_records,
                                splat_paths, trace_paths)
 from .options import RenderOptions
@@ -136,13 +136,15 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
                             sample_emitters="no-light-sampling" not in switches,
                             whitted=options.style == "whitted",
                             ambient=options.style == "whitted" and classic.has_ambient(scene),
-                            background=options.background)
+                            background=options.background,
+                            split_delta=options.split_delta)
     capacity = options.pool_capacity
     largest_wave = min(options.wave_size or capacity, capacity)
-    pool = Pool.acquire(capacity)
+    pool = Pool.acquire(capacity, record_type(options.split_delta))
     report = Report(budget=budget, width=width, height=height, spp=spp,
                     samples_planned=total, policy=getattr(policy, "name", type(policy).__name__),
-                    shadows=options.shadows, style=options.style, specializations=switches)
+                    shadows=options.shadows, style=options.style,
+                    split_delta=options.split_delta, specializations=switches)
 
     def costs(kind):
         return planner_cost(id(scene), kind)
@@ -297,7 +299,7 @@ def develop(film: mi.Film, block: mi.ImageBlock, pool: Pool):
     live_slots = dr.compress(pool.records.alive) if pool.n_alive else None
     if live_slots is not None and dr.width(live_slots):
         live = film.create_block()
-        splat_paths(live, dr.gather(Records, pool.records, live_slots))
+        splat_paths(live, dr.gather(type(pool.records), pool.records, live_slots))
         film.put_block(live)
     tensor = np.array(film.develop(), dtype=np.float32)
     weights = np.array(film.bitmap(raw=True), copy=False)[..., -1]
