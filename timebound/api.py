@@ -88,15 +88,12 @@ def load_with_info(scene):
             raise FileNotFoundError(f"{path}: no such scene file")
         if path.suffix.lower() == ".xml":
             return _unwrap_option_errors(mi.load_file, str(path)), None
-        from .scenes import READERS, to_dict_with_info
+        from .scenes import READERS, load_scene
         if path.suffix.lower() in READERS:
-            scene, info = to_dict_with_info(path)
             # Files of other renderers name no integrator: Mitsuba's path,
             # with the file's ray depth where it has one, renders them with
             # mi.render, and timebound.render takes its max_depth.
-            scene.setdefault("integrator", {"type": "path",
-                                            "max_depth": getattr(info, "max_depth", -1)})
-            return mi.load_dict(scene), info
+            return load_scene(path)
         raise ValueError(f"{path}: unsupported scene format {path.suffix!r} (expected .xml "
                          f"or {', '.join(sorted(READERS))})")
     raise TypeError(f"expected an mi.Scene, a scene dict or a file path, got "

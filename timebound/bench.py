@@ -18,6 +18,8 @@ Studies:
   switches, on scenes where they apply.
 * ``selection``: the cost of choosing the highest-priority half of a pool of
   1M records (the ``weight`` policy), against the wave it feeds.
+* ``load``: reading the SPD's and Tachyon's scene files, reader and scene
+  build apart.
 * ``deadline``: renders under budgets from 20 ms to 2 s with warm kernels, on
   an idle machine and with a second process busy on one core: overshoot and
   the share of the budget used.
@@ -521,6 +523,53 @@ def specialize(rounds: int, reps: int, progress=print) -> str:
     return "\n".join(lines)
 
 
+#: Scene files of the classic renderers whose loading is timed (beside the
+#: repository, as in its tests).
+LOAD_FILES = ("spd/balls-std.nff", "spd/teapot-std.nff", "spd/gears-std.nff",
+              "spd/rings-std.nff", "spd/tree-std.nff", "tachyon/balls.dat", "tachyon/teapot.dat",
+              "tachyon/sc98.dat", "tachyon/goblet.ac")
+
+
+def load(rounds: int, reps: int, progress=print) -> str:
+    """Time reading the classic renderers' files: the reader (parse,
+    geometry in numpy, the BSDF objects) and Mitsuba's scene build (shapes
+    and the BVH), separately; medians over repeated loads in one process."""
+    import warnings
+
+    import timebound  # noqa: F401  (variant, classic BSDF)
+    from timebound.scenes import load_scene, to_dict_with_info
+
+    shared = ROOT.parent / "shared" / "scenes"
+    lines = ["Reading a file (parse, geometry, materials) and building Mitsuba's scene "
+             "from the dict (shapes, BVH; `timebound.load` less the reader), medians of "
+             f"{max(3, rounds * reps)} loads in one process after one untimed load.", "",
+             "| file | triangles | spheres | reader (ms) | Mitsuba scene (ms) | total (ms) |",
+             "|---|---|---|---|---|---|"]
+    for name in LOAD_FILES:
+        path = shared / name
+        if not path.exists():
+            lines.append(f"| {name} | not found in {shared} | | | | |")
+            continue
+        progress(f"load: {name}")
+        read, build = [], []
+        for i in range(1 + max(3, rounds * reps)):
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                t0 = time.perf_counter()
+                _, info = to_dict_with_info(path)
+                t1 = time.perf_counter()
+                load_scene(path)       # what timebound.load does: reader and build
+                t2 = time.perf_counter()
+            if i:
+                read.append(t1 - t0)
+                build.append(t2 - t1 - (t1 - t0))
+        spheres = getattr(info, "spheres", info.counts.get("s", 0))
+        r, b = 1e3 * float(np.median(read)), 1e3 * float(np.median(build))
+        lines.append(f"| {name} | {info.triangles} | {spheres} | {r:.0f} | {b:.0f} | "
+                     f"{r + b:.0f} |")
+    return "\n".join(lines)
+
+
 def write_section(name: str, body: str, command: str) -> None:
     """Replace the section ``name`` of BENCHMARKS.md (between markers)."""
     text = BENCHMARKS_MD.read_text() if BENCHMARKS_MD.exists() else "# Benchmarks\n"
@@ -533,7 +582,7 @@ def write_section(name: str, body: str, command: str) -> None:
 
 
 STUDIES = {"equal-spp": equal_spp, "profile": profile, "specialize": specialize,
-           "selection": selection,
+           "selection": selection, "load": load,
            "deadline": deadline, "error": error}
 
 

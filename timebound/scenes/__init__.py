@@ -35,11 +35,23 @@ def to_dict_with_info(path: str | os.PathLike, **options):
     return reader(path, **options)
 
 
+def load_scene(path: str | os.PathLike, **options):
+    """``(mi.Scene, info)`` for a scene file of another renderer, with a
+    ``path`` integrator of the file's ray depth where the dict names none
+    (so that ``mi.render`` renders it as the file asks). Built on one
+    thread: Mitsuba's parallel build of thousands of small shapes (the
+    SPD's spheres) is slower on two cores than a serial one."""
+    import mitsuba as mi
+    scene, info = to_dict_with_info(path, **options)
+    scene.setdefault("integrator", {"type": "path", "max_depth": getattr(info, "max_depth", -1)})
+    return mi.load_dict(scene, parallel=False), info
+
+
 def to_dict(path: str | os.PathLike, **options) -> dict:
     """The Mitsuba scene dict of a scene file (see :func:`to_dict_with_info`)."""
     return to_dict_with_info(path, **options)[0]
 
 
-__all__ = ["to_dict", "to_dict_with_info", "read_nff", "read_nff_with_info", "NffInfo", "SceneFormatError",
+__all__ = ["to_dict", "to_dict_with_info", "load_scene", "read_nff", "read_nff_with_info", "NffInfo", "SceneFormatError",
            "material_to_bsdf", "READERS", "read_tachyon", "read_tachyon_with_info",
            "TachyonInfo", "read_ac3d", "read_ac3d_with_info", "Ac3dInfo"]
