@@ -1,5 +1,7 @@
 """The instrument measures what it claims: references, metrics, baselines."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -62,6 +64,19 @@ def test_reference_is_cached_and_keyed_by_settings(tmp_path, monkeypatch):
     c, meta_c = reference(path, spp=8, params={"res": 12})
     assert meta_c["key"] != meta_a["key"]
     assert len(list(tmp_path.rglob("*.npy"))) == 2
+
+
+def test_reference_key_follows_the_code_that_reads_the_file(monkeypatch):
+    """A reader's mapping makes the scene of an NFF file: the key covers the
+    readers' code (and the classic BSDF's) for such files."""
+    from timebound import reference as module
+    nff, xml = SCENES / "teapot.nff", SCENES / "cornell-box.xml"
+    before = module.code_digest(nff), module.code_digest(xml)
+    real = Path.read_bytes
+    monkeypatch.setattr(Path, "read_bytes", lambda self: real(self) + (
+        b"#changed" if self.name == "nff.py" else b""))
+    assert module.code_digest(nff) != before[0]
+    assert module.code_digest(xml) == before[1]
 
 
 def test_mitsuba_baselines_respect_the_budget_and_average_passes():

@@ -2,8 +2,9 @@
 
 Every error is measured against what Mitsuba's ``path`` converges to. A
 reference takes seconds to minutes, so it is cached under a key made of the
-scene file's content (and of the files it includes), the XML parameters and
-the render settings; change any of them and it is rendered anew. The
+scene file's content (and of the files it includes), the code that reads it
+(:func:`code_digest`), the XML parameters and the render settings; change
+any of them and it is rendered anew. The
 metadata beside it records the spp and the noise left in it, estimated from
 two independent halves (the relMSE of the average against the truth is
 about a quarter of the relMSE between the halves).
@@ -44,6 +45,20 @@ def scene_digest(path: Path, seen=None) -> str:
     return h.hexdigest()
 
 
+def code_digest(path: Path) -> str:
+    """Hash of the code that turns the file into a scene: the classic BSDF
+    (XML may use it), and for other renderers' files the readers too, so
+    that a changed mapping renders the reference anew."""
+    package = Path(__file__).resolve().parent
+    files = [package / "classic.py"]
+    if path.suffix.lower() != ".xml":
+        files += sorted((package / "scenes").glob("*.py"))
+    h = hashlib.sha256()
+    for file in files:
+        h.update(file.read_bytes())
+    return h.hexdigest()
+
+
 def load_scene_file(path: Path, params: dict | None = None) -> mi.Scene:
     """A scene file with XML parameters (Mitsuba XML) or without (the other
     formats ``timebound.load`` reads)."""
@@ -68,8 +83,8 @@ def reference(scene_path, spp: int = 1024, max_depth: int | None = None, seed: i
         max_depth = scene_options(scene).get("max_depth", -1)
     settings = {"spp": spp, "max_depth": max_depth, "seed": seed, "params": params,
                 "mitsuba": mi.__version__, "variant": mi.variant()}
-    key = hashlib.sha256((scene_digest(path) + json.dumps(settings, sort_keys=True))
-                         .encode()).hexdigest()[:24]
+    key = hashlib.sha256((scene_digest(path) + code_digest(path)
+                          + json.dumps(settings, sort_keys=True)).encode()).hexdigest()[:24]
     image_file = cache_dir() / f"{path.stem}-{key}.npy"
     meta_file = image_file.with_suffix(".json")
     if cache and image_file.exists() and meta_file.exists():
