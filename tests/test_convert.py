@@ -148,3 +148,28 @@ def test_a_bad_file_writes_nothing_and_the_cli_says_why(tmp_path, capsys):
     good = _files(tmp_path, "good.nff", NFF)
     assert cli(["convert", str(good), str(tmp_path / "good.xml")]) == 0
     assert (tmp_path / "good.xml").exists()
+
+
+def test_every_light_of_tachyon_converts(tmp_path):
+    """Point, spot and directional lights, attenuated or not, in both
+    mappings."""
+    body = ("BEGIN_SCENE\nRESOLUTION 8 8\nCAMERA ZOOM 1 ASPECTRATIO 1 ANTIALIASING 0 "
+            "RAYDEPTH 3 CENTER 0 0 -5 VIEWDIR 0 0 1 UPDIR 0 1 0 END_CAMERA\n"
+            "LIGHT CENTER 0 3 -3 RAD 0 ATTENUATION CONSTANT 0 LINEAR 0.5 QUADRATIC 0 "
+            "COLOR 1 1 1\n"
+            "SPOTLIGHT CENTER 0 0 -5 RAD 0 DIRECTION 0 0 1 FALLOFF_START 10 FALLOFF_END 20 "
+            "COLOR 0.5 0.5 0.5\n"
+            "DIRECTIONAL_LIGHT DIRECTION 0 -1 1 COLOR 0.3 0.3 0.3\n"
+            "SPHERE CENTER 0 0 0 RAD 1 TEXTURE AMBIENT 0 DIFFUSE 0.8 SPECULAR 0 OPACITY 1 "
+            "COLOR 1 1 1 TEXFUNC 0\nEND_SCENE\n")
+    source = _files(tmp_path, "lights.dat", body)
+    for portable in (True, False):
+        with warnings.catch_warnings():
+            # Mitsuba's point light cannot fall off linearly (portable warns).
+            warnings.simplefilter("ignore")
+            out = convert(source, tmp_path / f"lights-{portable}.xml", portable=portable)
+        scene = mi.load_file(str(out))
+        assert len(scene.emitters()) == 3
+        ours, theirs = _render(scene), _render(_reader_scene(source, portable=portable))
+        np.testing.assert_allclose(ours, theirs, atol=1e-5)
+        assert ours.max() > 0

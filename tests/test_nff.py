@@ -254,20 +254,42 @@ def test_camera_light_and_background(tmp_path):
     assert sensor["film"]["width"] == 16 and sensor["film"]["rfilter"]["type"] == "box"
     assert sensor["sampler"] == {"type": "independent", "sample_count": 16}
     assert info.background == (0.1, 0.2, 0.3)
-    # One light at distance sqrt(200) from 'at': pi * d^2 * sqrt(1) / 2.
+    # One light, the SPD's share sqrt(1) / 2, at any distance.
     (light,) = [v for k, v in scene_dict.items() if k.startswith("light")]
+    assert light["type"] == "classic_light" and light["position"] == [0.0, -10.0, 10.0]
+    assert light["irradiance"]["value"] == pytest.approx([math.pi * 0.5] * 3)
+    # Portable: a point light matched at distance sqrt(200) from 'at'.
+    (light,) = [v for k, v in read_nff(write(tmp_path, "s 0 0 0 1\n"), portable=True).items()
+                if k.startswith("light")]
     assert light["intensity"]["value"] == pytest.approx([math.pi * 200 * 0.5] * 3)
 
 
 def test_three_lights_share_the_spd_intensity_and_colour(tmp_path):
     header = HEADER.replace("l 0 -10 10\n", "l 0 0 1\nl 0 0 2 1 0.5 0\nl 0 0 3\n")
-    scene_dict = read_nff(write(tmp_path, "s 0 0 0 0.1\n", header=header))
-    lights = [v for k, v in scene_dict.items() if k.startswith("light")]
+    path = write(tmp_path, "s 0 0 0 0.1\n", header=header)
     share = math.sqrt(3) / 6
+    lights = [v for k, v in read_nff(path).items() if k.startswith("light")]
+    values = [light["irradiance"]["value"] for light in lights]
+    assert values == [pytest.approx([math.pi * share * c for c in colour])
+                      for colour in ((1, 1, 1), (1, 0.5, 0), (1, 1, 1))]
+    lights = [v for k, v in read_nff(path, portable=True).items() if k.startswith("light")]
     values = [light["intensity"]["value"] for light in lights]
     assert values[0] == pytest.approx([math.pi * share] * 3)
     assert values[1] == pytest.approx([math.pi * 4 * share * c for c in (1, 0.5, 0)])
     assert values[2] == pytest.approx([math.pi * 9 * share] * 3)
+
+
+def test_an_spd_light_lights_alike_at_every_distance(tmp_path):
+    """A white Kd = 1 plane facing one light reads 0.5, as in the SPD,
+    wherever the light is (a 1/d^2 light would differ 100x between the two;
+    the centre pixel's footprint, 0.45 units wide, tilts N.L by under 1%)."""
+    for distance in (5, 50):
+        header = HEADER.replace("l 0 -10 10\n", f"l 0 -{distance} 0\n")
+        body = "f 1 1 1 1 0 0 0 1\np 4\n-50 0 -50\n50 0 -50\n50 0 50\n-50 0 50\n"
+        scene = mi.load_dict(read_nff(write(tmp_path, body, header=header)))
+        image = np.array(mi.render(scene, spp=4, integrator=mi.load_dict({"type": "path"})))
+        centre = image[image.shape[0] // 2, image.shape[1] // 2]
+        assert centre == pytest.approx([0.5] * 3, rel=1e-2), distance
 
 
 def test_hither_zero_gives_a_positive_near_clip(tmp_path):

@@ -447,8 +447,22 @@ def test_light_intensity_and_attenuation(tmp_path):
             "COLOR 0.5 0.5 0.5\n"
             "BACKGROUND 0.1 0.2 0.3\n"
             f"SPHERE CENTER 0 0 0 RAD 1 {WHITE}\n")
-    with pytest.warns(UserWarning, match=r"scene.dat:14: not supported, ignored: ATTENUATION"):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")   # the classic light has every ATTENUATION
         scene_dict, info = read_tachyon_with_info(write(tmp_path, body))
+    lights = [scene_dict[f"light_{i}"] for i in range(4)]
+    assert all(light["type"] == "classic_light" for light in lights)
+    assert [(light["constant"], light["linear"], light["quadratic"]) for light in lights] == [
+        (1.0, 0.0, 0.0), (0.0, 0.0, 0.5), (1.0, 0.2, 0.0), (1.0, 0.0, 0.0)]
+    assert lights[0]["irradiance"]["value"] == pytest.approx([math.pi] * 3)
+    assert lights[3]["direction"] == [0, 0, 1] and lights[3]["cutoff_angle"] == 20
+    assert lights[3]["beam_width"] == 10
+    assert lights[3]["irradiance"]["value"] == pytest.approx([0.5 * math.pi] * 3)
+    assert len(mi.load_dict(scene_dict).emitters()) == 4
+
+    # Portable: Mitsuba's point and spot lights, matched at the reference point.
+    with pytest.warns(UserWarning, match=r"scene.dat:14: not supported, ignored: ATTENUATION"):
+        scene_dict, info = read_tachyon_with_info(write(tmp_path, body), portable=True)
     assert info.reference_point == (0.0, 0.0, 0.0)
     assert info.background == (0.1, 0.2, 0.3) and info.lights == 4
     # The header's light: no attenuation, 10 from the reference point.

@@ -6,15 +6,14 @@ The bounds, from what the two renderers can and cannot share:
 
 * FLIP against Tachyon's image below that of Mitsuba's ``path`` style (the
   whitted style is the one that draws these scenes as Tachyon does), and
-  below 0.6 times that of a flat image of the reference's mean colour (the
-  structure is there: measured 0.26-0.51 times, noise of 8-16 spp
+  below half that of a flat image of the reference's mean colour (the
+  structure is there: measured 0.13-0.38 times, the noise of 8-16 spp
   included);
-* the mean colour within 0.15 per channel: Mitsuba's point lights fall off
-  as 1/d^2, matched to Tachyon's constant lights at the scene's centre
-  (:func:`timebound.scenes.tachyon.light_intensity`), so surfaces nearer or
-  farther than the centre differ; measured at most 0.12 (transtest, whose
-  lights sit close to the spheres). Wood and the other procedural textures
-  fall back to the colour, as the reader warns.
+* the mean colour within 0.1 per channel (measured at most 0.075): the
+  lights are Tachyon's (``classic_light``, no falloff), the shading terms
+  too, but shadows behind transparent objects are black here (Tachyon
+  filters them by the blockers' opacity: transtest), and wood and the other
+  procedural textures fall back to the colour, as the reader warns.
 
 Tachyon writes its frame buffer to PNG without a transfer curve, so the
 PNG's values compare with the linear render directly.
@@ -66,6 +65,6 @@ def test_whitted_matches_tachyons_render(name):
     error = {k: metrics.flip(v, reference, hdr=False)
              for k, v in (("whitted", whitted), ("path", path), ("flat", flat))}
     assert error["whitted"] < error["path"], error
-    assert error["whitted"] < 0.6 * error["flat"], error
+    assert error["whitted"] < 0.5 * error["flat"], error
     mean_difference = np.abs(whitted.mean(axis=(0, 1)) - reference.mean(axis=(0, 1)))
-    assert mean_difference.max() <= 0.15, (mean_difference, error)
+    assert mean_difference.max() <= 0.1, (mean_difference, error)

@@ -1,4 +1,5 @@
-"""The classic shading model as a Mitsuba BSDF: ``<bsdf type="classic">``.
+"""The classic shading model as a Mitsuba BSDF, ``<bsdf type="classic">``,
+and the classic renderers' light, ``<emitter type="classic_light">``.
 
 The model of the Standard Procedural Databases, Tachyon and their peers is a
 sum of terms: a diffuse colour, a Phong (or Blinn) highlight of the lights, a
@@ -256,6 +257,91 @@ class ClassicBSDF(mi.BSDF):
                 f"highlight={self.highlight_model!r}, ior={self.ior}]")
 
 
+class ClassicLight(mi.Emitter):
+    """The classic renderers' point light: ``<emitter type="classic_light">``.
+
+    A surface facing it receives ``irradiance / (c + l d + q d^2)`` at
+    distance ``d`` (properties ``constant``, ``linear``, ``quadratic``:
+    1, 0, 0 by default, so no falloff at all, as in the SPD and in Tachyon
+    without ATTENUATION). With a ``direction``, a spot light: full inside
+    ``beam_width`` degrees of its axis, falling linearly in angle to zero at
+    ``cutoff_angle``, as Mitsuba's ``spot`` and Tachyon's SPOTLIGHT. A delta
+    light: only light sampling reaches it (``path`` and timebound do); it
+    emits no rays (``sample_ray`` refuses), since a light that does not fall
+    off has no finite power.
+    """
+
+    def __init__(self, props: mi.Properties):
+        super().__init__(props)
+        position = props.get("position", mi.ScalarPoint3f(0.0, 0.0, 0.0))
+        self.scalar_position = mi.ScalarPoint3f(position)
+        self.position = mi.Point3f(self.scalar_position)
+        self.irradiance = props.get_emissive_texture("irradiance", 1.0)
+        self.attenuation = tuple(float(props.get(name, default)) for name, default in
+                                 (("constant", 1.0), ("linear", 0.0), ("quadratic", 0.0)))
+        c, l, q = self.attenuation
+        if not all(v >= 0.0 and v < float("inf") for v in self.attenuation) or c + l + q == 0:
+            raise ValueError(f"classic_light: constant, linear and quadratic must be finite, "
+                             f">= 0 and not all 0, got {self.attenuation}")
+        self.spot = "direction" in props
+        if self.spot:
+            axis = mi.ScalarVector3f(props["direction"])
+            if not dr.norm(axis) > 0:
+                raise ValueError("classic_light: direction must not be zero")
+            self.axis = mi.Vector3f(dr.normalize(axis))
+            self.cutoff = dr.deg2rad(float(props.get("cutoff_angle", 20.0)))
+            self.beam = min(dr.deg2rad(float(props.get("beam_width", 15.0))), self.cutoff)
+        self.m_flags = mi.EmitterFlags.DeltaPosition
+
+    def _falloff(self, it, to_light, dist):
+        c, l, q = self.attenuation
+        weight = dr.rcp(c + l * dist + q * dr.square(dist))
+        if self.spot:
+            angle = dr.acos(dr.clip(-dr.dot(to_light, self.axis), -1.0, 1.0))
+            ramp = (self.cutoff - angle) / max(self.cutoff - self.beam, 1e-7)
+            weight *= dr.clip(ramp, 0.0, 1.0)
+        return weight
+
+    def sample_direction(self, it, sample, active=True):
+        ds = dr.zeros(mi.DirectionSample3f)
+        ds.p = self.position
+        ds.time = it.time
+        ds.pdf = 1.0
+        ds.delta = True
+        ds.emitter = mi.EmitterPtr(self)
+        offset = ds.p - it.p
+        ds.dist = dr.norm(offset)
+        ds.d = offset / ds.dist
+        si = dr.zeros(mi.SurfaceInteraction3f)
+        si.wavelengths = it.wavelengths
+        value = self.irradiance.eval(si, active) * self._falloff(it, ds.d, ds.dist)
+        return ds, dr.select(active, value, 0.0)
+
+    def pdf_direction(self, it, ds, active=True):
+        return mi.Float(0.0)
+
+    def eval_direction(self, it, ds, active=True):
+        si = dr.zeros(mi.SurfaceInteraction3f)
+        return self.irradiance.eval(si, active) * self._falloff(it, ds.d, ds.dist)
+
+    def eval(self, si, active=True):
+        return mi.Color3f(0.0)
+
+    def sample_ray(self, time, sample1, sample2, sample3, active=True):
+        raise RuntimeError("classic_light emits no rays: a light that does not fall off has "
+                           "no finite power (use Mitsuba's point light for light tracing)")
+
+    def bbox(self):
+        return mi.ScalarBoundingBox3f(self.scalar_position)
+
+    def traverse(self, callback):
+        callback.put("irradiance", self.irradiance, mi.ParamFlags.Differentiable)
+
+    def to_string(self):
+        return (f"ClassicLight[position={list(self.scalar_position)}, "
+                f"attenuation={self.attenuation}, spot={self.spot}]")
+
+
 def ambient(bsdf: mi.BSDFPtr, si: mi.SurfaceInteraction3f, active) -> mi.Color3f:
     """The flat ambient term of the classic BSDFs among ``bsdf`` (zero for
     every other BSDF), for ``style="whitted"``."""
@@ -274,5 +360,7 @@ def has_ambient(scene: mi.Scene) -> bool:
 
 
 def register() -> None:
-    """Register ``classic`` with Mitsuba for the current variant."""
+    """Register ``classic`` and ``classic_light`` with Mitsuba for the
+    current variant."""
     mi.register_bsdf("classic", lambda props: ClassicBSDF(props))
+    mi.register_emitter("classic_light", lambda props: ClassicLight(props))

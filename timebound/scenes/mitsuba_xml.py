@@ -29,7 +29,8 @@ CATEGORIES = {
     **dict.fromkeys(("hdrfilm",), "film"),
     **dict.fromkeys(("box", "gaussian", "tent"), "rfilter"),
     **dict.fromkeys(("independent", "stratified"), "sampler"),
-    **dict.fromkeys(("point", "spot", "directional", "area", "constant", "envmap"), "emitter"),
+    **dict.fromkeys(("point", "spot", "directional", "area", "constant", "envmap",
+                     "classic_light"), "emitter"),
     **dict.fromkeys(("sphere", "rectangle", "disk", "cylinder", "cube", "ply", "obj"), "shape"),
     **dict.fromkeys(("diffuse", "conductor", "dielectric", "twosided", "blendbsdf", "null",
                      "classic", "plastic", "roughplastic"), "bsdf"),
@@ -37,6 +38,7 @@ CATEGORIES = {
     **dict.fromkeys(("path", "timebound"), "integrator"),
 }
 _POINTS = ("center", "position", "origin", "target", "up")
+_VECTORS = ("direction",)
 
 
 class Recorder:
@@ -81,6 +83,8 @@ class _Writer:
             return [f'{indent}<string name={n} value={quoteattr(value)}/>']
         if isinstance(value, (list, tuple)) and name in _POINTS:
             return [f'{indent}<point name={n} value="{_numbers(value)}"/>']
+        if isinstance(value, (list, tuple)) and name in _VECTORS:
+            return [f'{indent}<vector name={n} value="{_numbers(value)}"/>']
         if isinstance(value, (mi.ScalarTransform4f, mi.ScalarTransform3f)):
             matrix = np.array(value.matrix, dtype=np.float64).ravel()
             return [f'{indent}<transform name={n}>',

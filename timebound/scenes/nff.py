@@ -12,7 +12,8 @@ How each directive maps (the format is that of Eric Haines' NFF specification):
 * ``b``  -> :attr:`NffInfo.background` only. In the SPD the background is what
   rays that miss everything return; a ``constant`` emitter would also *light*
   the scene, which the SPD does not do.
-* ``l``  -> a ``point`` emitter (:func:`light_intensity` for the radiometry).
+* ``l``  -> a ``classic_light`` (no falloff, as the SPD's; :func:`light_share`),
+  or with ``portable=True`` a ``point`` emitter (:func:`light_intensity`).
 * ``f``  -> the BSDF of the following primitives (:func:`material_to_bsdf`).
 * ``s``  -> one ``sphere`` shape each.
 * ``c``, ``p``, ``pp`` -> triangles. All triangles of one material (equal
@@ -752,16 +753,26 @@ def _blend(parts: list[tuple[float, dict]]) -> dict:
     return {"type": "blendbsdf", "weight": w_last / total, "bsdf_0": _blend(rest), "bsdf_1": last}
 
 
-def light_intensity(position, target, count: int) -> float:
-    """Radiant intensity (W/sr) for one of ``count`` NFF point lights.
+def light_share(count: int) -> float:
+    """The relative intensity of one of ``count`` NFF lights.
 
     NFF leaves intensity unspecified; the SPD readme gives each of N lights a
     relative intensity ``sqrt(N) / (2N)`` (0.5 for one light, 0.289 each for
     three), chosen so that many lights do not overexpose the scene: the
     total, ``sqrt(N)/2``, grows only with the square root of N. We use that
-    choice. The SPD's lights do not fall off with distance; Mitsuba's point
-    light falls off as 1/d^2, and a diffuse surface returns reflectance/pi of
-    its irradiance. The intensity ``pi * d^2 * sqrt(N)/(2N)``, with ``d`` the
+    choice. The SPD's lights do not fall off with distance: by default a
+    ``classic_light`` of irradiance ``pi * share`` (a Kd*C = 1 surface facing
+    one light reads 0.5 at any distance, as in the SPD)."""
+    return math.sqrt(count) / (2 * count)
+
+
+def light_intensity(position, target, count: int) -> float:
+    """Radiant intensity (W/sr) of a Mitsuba point light standing in for one
+    of ``count`` NFF lights (``portable=True``).
+
+    Mitsuba's point light falls off as 1/d^2, and a diffuse surface returns
+    reflectance/pi of its irradiance. The intensity
+    ``pi * d^2 * light_share(N)``, with ``d`` the
     distance from the light to the view's ``at`` point, therefore gives the
     SPD's brightness at the centre of interest (a Kd*C = 1 surface facing a
     single light reads 0.5 there). Points nearer the light get brighter and
@@ -771,7 +782,7 @@ def light_intensity(position, target, count: int) -> float:
     takes its place.
     """
     d = float(np.linalg.norm(np.subtract(position, target)))
-    return math.pi * d * d * math.sqrt(count) / (2 * count)
+    return math.pi * d * d * light_share(count)
 
 
 def view_to_sensor(view: _View, far_clip: float) -> dict:
@@ -796,18 +807,29 @@ def view_to_sensor(view: _View, far_clip: float) -> dict:
     distance = float(np.linalg.norm(np.subtract(view.target, view.eye)))
     # A hither that float32 (Mitsuba's near_clip) cannot tell from 0 is 0.
     near = view.hither if view.hither >= np.finfo(np.float32).tiny else 1e-4 * distance
+    near, far = clip_range(near, far_clip)
     return {
         "type": "perspective",
         "fov": float(view.angle),
         "fov_axis": "smaller",
-        "near_clip": float(near),
-        "far_clip": float(max(far_clip, 10 * near)),
+        "near_clip": near,
+        "far_clip": far,
         "to_world": mi.ScalarTransform4f().look_at(origin=list(view.eye), target=list(view.target),
                                                     up=list(view.up)),
         "film": {"type": "hdrfilm", "width": view.width, "height": view.height,
                  "pixel_format": "rgb", "rfilter": {"type": "box"}},
         "sampler": {"type": "independent", "sample_count": SAMPLE_COUNT},
     }
+
+
+def clip_range(near: float, far: float) -> tuple[float, float]:
+    """Clip distances that Mitsuba accepts: finite in float32, far at least
+    ten times near. Coordinates near float64's limit (a file may hold them)
+    make the distances overflow; they are then the largest float32 allows."""
+    largest = float(np.finfo(np.float32).max)
+    near = min(near, largest / 10) if math.isfinite(near) else largest / 10
+    far = min(far, largest) if math.isfinite(far) else largest
+    return float(near), float(max(far, 10 * near))
 
 
 def _far_clip(view: _View, materials: list) -> float:
@@ -923,6 +945,13 @@ def _scene_dict(parser: _Parser, materials: list, portable: bool,
     scene = {"type": "scene", "sensor": view_to_sensor(view, _far_clip(view, materials))}
     count = len(parser.lights)
     for i, (position, colour) in enumerate(parser.lights):
+        if not portable:
+            # The SPD's light: the same irradiance at every distance.
+            power = math.pi * light_share(count)
+            scene[f"light_{i}"] = {"type": "classic_light", "position": list(position),
+                                   "irradiance": {"type": "rgb",
+                                                  "value": [power * c for c in colour]}}
+            continue
         power = light_intensity(position, view.target, count)
         if power == 0:      # a light on the 'at' point: use the view distance
             power = light_intensity(view.eye, view.target, count)

@@ -29,7 +29,7 @@ How the language maps
   n + 1`` (see :class:`TachyonInfo`), ``ANTIALIASING`` -> ``info.antialiasing``.
 * ``BACKGROUND`` -> ``info.background`` only (what missing rays return in
   Tachyon; an emitter would also light the scene).
-* ``LIGHT`` -> ``point``; ``SPOTLIGHT`` -> ``spot`` (``FALLOFF_START`` /
+* ``LIGHT`` -> a point light; ``SPOTLIGHT`` -> a spot (``FALLOFF_START`` /
   ``FALLOFF_END`` in degrees from the axis -> ``beam_width`` /
   ``cutoff_angle``: full intensity inside, a linear fall to zero between, in
   both renderers); ``DIRECTIONAL_LIGHT`` -> ``directional`` (``DIRECTION`` is
@@ -37,12 +37,15 @@ How the language maps
   irradiance is ``pi * colour``: exact). ``RAD`` is ignored: Tachyon shades
   with a point light (shadow rays to the centre, hard shadows, see the
   reference renders) and only *draws* the light as a small sphere of its
-  colour; a Mitsuba point light gives exactly that lighting, while a sphere
-  area light would add penumbrae and noise that Tachyon does not have. The
-  drawn dot is lost (2balls shows one). Radiometry in
-  :func:`light_intensity`; ``ATTENUATION`` is exact when purely quadratic,
-  otherwise matched at the reference distance with a warning (a constant
-  term alone only scales the light and is not warned about).
+  colour; a point light gives exactly that lighting, while a sphere area
+  light would add penumbrae and noise that Tachyon does not have. The drawn
+  dot is lost (2balls shows one). By default the light is a
+  ``classic_light`` (:func:`classic_light`): Tachyon's falloff exactly,
+  ``ATTENUATION`` included (none without it). With ``portable=True`` it is
+  Mitsuba's ``point`` or ``spot`` (:func:`light_intensity`): ``ATTENUATION``
+  is exact when purely quadratic, otherwise matched at the reference distance
+  with a warning (a constant term alone only scales the light and is not
+  warned about).
 * ``TEXDEF`` / ``TEXALIAS`` / inline ``TEXTURE`` -> one material each (equal
   texture bodies are one material); :func:`material_to_bsdf`.
 * ``SPHERE`` -> ``sphere`` shapes; everything else is triangles, and all
@@ -1272,6 +1275,22 @@ def _texture_factory(texture: _Texture, images: dict) -> Callable[[float], dict]
     return None
 
 
+def classic_light(light) -> dict:
+    """A ``classic_light`` for a Tachyon LIGHT or SPOTLIGHT: exactly Tachyon's
+    ``colour * atten`` on a surface facing it, ``atten = 1 / (c + l*d +
+    q*d^2)`` (1 without ATTENUATION), with the irradiance ``pi * colour``
+    that a diffuse BSDF's ``1/pi`` turns back into Tachyon's ``Kd*C*colour*N.L``;
+    a spot's FALLOFF_START / FALLOFF_END as its beam width and cutoff."""
+    c, l, q = (float(a) for a in light.attenuation)
+    emitter = {"type": "classic_light", "position": list(light.center),
+               "irradiance": {"type": "rgb", "value": [math.pi * float(x) for x in light.color]},
+               "constant": c, "linear": l, "quadratic": q}
+    if light.kind == "SPOTLIGHT":
+        emitter.update(direction=[float(x) for x in light.direction],
+                       beam_width=float(light.falloff[0]), cutoff_angle=float(light.falloff[1]))
+    return emitter
+
+
 def light_intensity(color, distance: float, attenuation=(1.0, 0.0, 0.0)) -> tuple[list[float],
                                                                                  bool]:
     """Radiant intensity (W/sr, rgb) of a point or spot light for Tachyon's
@@ -1517,8 +1536,7 @@ def _scene_dict(parser: _Parser, materials: list, bounds, size: float,
             highs.append((spheres[:, :3] + r).max(axis=0))
     low, high = np.min(lows, axis=0), np.max(highs, axis=0)
     far = 2.0 * float(np.linalg.norm(np.maximum(np.abs(low - centre), np.abs(high - centre))))
-    near = 1e-4 * size
-    sensor, fov = camera_to_sensor(cam, width, height, near, max(far, 10 * near))
+    sensor, fov = camera_to_sensor(cam, width, height, *nff.clip_range(1e-4 * size, far))
     scene = {"type": "scene", "sensor": sensor}
 
     view_distance = float(np.linalg.norm(reference - centre)) or 1.0
@@ -1528,6 +1546,9 @@ def _scene_dict(parser: _Parser, materials: list, bounds, size: float,
             scene[f"light_{i}"] = {"type": "directional", "direction": list(light.direction),
                                    "irradiance": {"type": "rgb",
                                                   "value": [math.pi * c for c in color]}}
+            continue
+        if not portable:
+            scene[f"light_{i}"] = classic_light(light)
             continue
         distance = float(np.linalg.norm(np.asarray(light.center) - reference)) or view_distance
         intensity, exact = light_intensity(color, distance, light.attenuation)
