@@ -23,7 +23,8 @@ splatted over the lanes that ended. The bounce, per lane, in order:
 
 ``style="whitted"`` changes steps 2 and 3: no MIS (the smooth lobes see light
 only by emitter sampling), the BSDF sampled through its delta lobes only,
-the classic BSDF's ambient term and the background added at hits and misses.
+the classic BSDF's ambient term and the background added at hits and misses,
+and shadow rays filtered by straight-through classic surfaces.
 """
 
 from __future__ import annotations
@@ -62,6 +63,9 @@ class WaveSettings:
     background: tuple | None = None
     #: Trace both the mirror and the transmitted child (integrators.split).
     split_delta: bool = False
+    #: Shadow rays pass through straight-through classic surfaces, dimmed by
+    #: their transmittance (Tachyon's filtered shadows; whitted style).
+    filtered_shadows: bool = False
 
 
 def mis_weight(pdf_a, pdf_b):
@@ -172,8 +176,11 @@ def run_wave(scene: mi.Scene, rec: Records, settings: WaveSettings, stats=None):
     # ---- 1. Deferred shadow ray of the previous vertex --------------------
     if settings.deferred and settings.sample_emitters:
         s_ray = mi.Ray3f(rec.s_o, rec.s_d, rec.s_tmax, 0.0, mi.Color0f())
-        blocked = scene.ray_test(s_ray, pending)
-        L[blocked] = L - s_c
+        if settings.filtered_shadows:
+            L[pending] = L - s_c * (1.0 - filtered_visibility(scene, s_ray, pending))
+        else:
+            blocked = scene.ray_test(s_ray, pending)
+            L[blocked] = L - s_c
     shadows = mi.UInt32(pending)
 
     # ---- 2. Intersect, emission ------------------------------------------
@@ -271,8 +278,12 @@ def run_wave(scene: mi.Scene, rec: Records, settings: WaveSettings, stats=None):
     # ---- 2b/4. Shadow ray now or later ------------------------------------
     if settings.sample_emitters:
         test_now = active_em & (~continues if settings.deferred else mi.Bool(True))
-        occluded = scene.ray_test(shadow_ray, test_now)
-        L[active_em & ~occluded] = L + c
+        if settings.filtered_shadows:
+            seen = dr.select(test_now, filtered_visibility(scene, shadow_ray, test_now), 1.0)
+            L[active_em] = dr.fma(c, seen, L)
+        else:
+            occluded = scene.ray_test(shadow_ray, test_now)
+            L[active_em & ~occluded] = L + c
         shadows += mi.UInt32(test_now)
         new_pending = active_em & ~test_now
     else:
@@ -370,12 +381,46 @@ def trace_paths(scene: mi.Scene, rec: Records, settings: WaveSettings, stats=Non
     return rec, bounces, counts
 
 
-def run_shadow_wave(scene: mi.Scene, rec: Records):
+def run_shadow_wave(scene: mi.Scene, rec: Records, settings: WaveSettings):
     """Trace only the pending shadow rays of these records, taking back the
     light of those that are blocked. Used to settle deferred shadows when no
     further bounce will come (the deadline), at a fraction of a wave's cost.
     Returns (L, s_pending) for the lanes."""
     s_ray = mi.Ray3f(rec.s_o, rec.s_d, rec.s_tmax, 0.0, mi.Color0f())
-    blocked = scene.ray_test(s_ray, rec.s_pending)
-    L = dr.select(blocked, rec.L - rec.s_c, rec.L)
+    if settings.filtered_shadows:
+        seen = filtered_visibility(scene, s_ray, rec.s_pending)
+        L = dr.select(rec.s_pending, rec.L - rec.s_c * (1.0 - seen), rec.L)
+    else:
+        blocked = scene.ray_test(s_ray, rec.s_pending)
+        L = dr.select(blocked, rec.L - rec.s_c, rec.L)
     return L, dr.zeros(mi.Bool, dr.width(rec.s_pending))
+
+
+#: Transparent surfaces a filtered shadow ray passes at most; a ray that
+#: meets more is taken as blocked.
+MAX_FILTER_SURFACES = 16
+
+
+def filtered_visibility(scene: mi.Scene, ray: mi.Ray3f, active) -> mi.Color3f:
+    """The share of a shadow ray's light that arrives: the product of the
+    straight-through transmittances of the classic surfaces it crosses, 0 at
+    any other surface (Tachyon's filtered shadows)."""
+    n = dr.width(active)
+    seen = dr.full(mi.Color3f, 1.0, n)
+    end = ray.o + ray.d * ray.maxt
+    count = dr.zeros(mi.UInt32, n)
+
+    def body(ray, seen, active, count):
+        si = scene.ray_intersect(ray, mi.RayFlags.All, False, active)
+        hit = active & si.is_valid()
+        seen[hit] = seen * classic.straight_transmittance(si.bsdf(ray), si, hit)
+        count += mi.UInt32(hit)
+        seen[hit & (count >= MAX_FILTER_SURFACES)] = 0.0
+        active = hit & (dr.max(seen) > 0.0)
+        ray = dr.select(active, si.spawn_ray_to(end), ray)
+        return ray, seen, active, count
+
+    _, seen, _, _ = dr.while_loop((mi.Ray3f(ray), seen, mi.Bool(active), count),
+                                  lambda ray, seen, active, count: active, body,
+                                  label="timebound.filtered_shadow")
+    return seen

@@ -9,10 +9,9 @@ The bounds, from what the two renderers can and cannot share:
   below half that of a flat image of the reference's mean colour (the
   structure is there: measured 0.13-0.38 times, the noise of 8-16 spp
   included);
-* the mean colour within 0.1 per channel (measured at most 0.075): the
-  lights are Tachyon's (``classic_light``, no falloff), the shading terms
-  too, but shadows behind transparent objects are black here (Tachyon
-  filters them by the blockers' opacity: transtest), and wood and the other
+* the mean colour within 0.1 per channel (measured at most 0.075, on the
+  teapot): the lights are Tachyon's (``classic_light``, no falloff), the
+  shading terms and the filtered shadows too, but wood and the other
   procedural textures fall back to the colour, as the reader warns.
 
 Tachyon writes its frame buffer to PNG without a transfer curve, so the

@@ -122,3 +122,47 @@ def test_background_is_what_whitted_misses_return():
         timebound.render(scene, spp=1, background=background)
     with pytest.raises(ValueError, match="three finite numbers"):
         timebound.render(scene, spp=1, style="whitted", background=(1, float("nan"), 0))
+
+
+def _floor_under_a_sheet(transmittance: float) -> mi.Scene:
+    """A floor seen from above; between it and a point light, out of view, a
+    sheet that lets ``transmittance`` straight through (or an opaque one)."""
+    look = mi.ScalarTransform4f().look_at(origin=[0, 5, 0], target=[0, 0, 0], up=[0, 0, 1])
+    sheet_bsdf = ({"type": "classic", "diffuse_reflectance": 0.3,
+                   "specular_transmittance": transmittance}
+                  if transmittance > 0 else {"type": "diffuse"})
+    return mi.load_dict({
+        "type": "scene",
+        "sensor": {"type": "orthographic", "to_world": look @ mi.ScalarTransform4f().scale(2),
+                   "film": {"type": "hdrfilm", "width": 8, "height": 8,
+                            "rfilter": {"type": "box"}}},
+        "floor": {"type": "rectangle",
+                  "to_world": mi.ScalarTransform4f().rotate([1, 0, 0], -90).scale(4),
+                  "bsdf": {"type": "diffuse"}},
+        # Above the camera, so that no camera ray meets it; large, so that it
+        # shadows the whole view.
+        "sheet": {"type": "rectangle",
+                  "to_world": mi.ScalarTransform4f().translate([0, 6, 0])
+                  .rotate([1, 0, 0], 90).scale(20),
+                  "bsdf": sheet_bsdf},
+        "light": {"type": "point", "position": [0, 8, 0], "intensity": 50.0},
+    })
+
+
+@pytest.mark.parametrize("shadows", ["deferred", "immediate"])
+def test_shadows_of_transparent_classic_surfaces_are_filtered(shadows):
+    """Whitted's shadow rays pass a straight-through surface dimmed by its
+    transmittance (Tachyon's filtered shadows); an opaque one blocks; path
+    keeps Mitsuba's rule (a delta lobe casts a full shadow)."""
+    lit = timebound.render(_floor_under_a_sheet(1.0), spp=4, style="whitted", shadows=shadows,
+                           reconstruct="none").image
+    dimmed = timebound.render(_floor_under_a_sheet(0.4), spp=4, style="whitted",
+                              shadows=shadows, reconstruct="none").image
+    blocked = timebound.render(_floor_under_a_sheet(0.0), spp=4, style="whitted",
+                               shadows=shadows, reconstruct="none").image
+    assert lit.min() > 0
+    np.testing.assert_allclose(dimmed, 0.4 * lit, rtol=1e-5)
+    assert np.all(blocked == 0)
+    path = timebound.render(_floor_under_a_sheet(0.4), spp=4, shadows=shadows,
+                            max_depth=2, reconstruct="none").image
+    assert np.all(path == 0)

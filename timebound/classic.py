@@ -82,6 +82,7 @@ class ClassicBSDF(mi.BSDF):
                              f"got {self.ior!r}")
         self.present = [lobe for lobe in _LOBES if self.textures[lobe].mean() > 0.0]
         self.has_ambient = self.ambient_texture.mean() > 0.0
+        self.straight_through = "transmission" in self.present and self.ior == 1.0
         two_sided = mi.BSDFFlags.FrontSide | mi.BSDFFlags.BackSide
         self.m_components = [_LOBE_FLAGS[lobe]() | two_sided for lobe in self.present]
         flags = mi.BSDFFlags.Empty
@@ -350,6 +351,24 @@ def ambient(bsdf: mi.BSDFPtr, si: mi.SurfaceInteraction3f, active) -> mi.Color3f
             return self.ambient_texture.eval(si, active)
         return mi.Color3f(0.0)
     return dr.dispatch(bsdf, term, si, active)
+
+
+def straight_transmittance(bsdf: mi.BSDFPtr, si: mi.SurfaceInteraction3f,
+                           active) -> mi.Color3f:
+    """What a classic BSDF that transmits straight through (``ior = 1``) lets
+    a shadow ray pass; zero for every other BSDF (it blocks)."""
+    def term(self, si, active):
+        if isinstance(self, ClassicBSDF) and self.straight_through:
+            return self.textures["transmission"].eval(si, active)
+        return mi.Color3f(0.0)
+    return dr.dispatch(bsdf, term, si, active)
+
+
+def has_straight_transmission(scene: mi.Scene) -> bool:
+    """Whether any shape has a classic BSDF that transmits straight through
+    (only then do whitted shadow rays look for one)."""
+    return any(isinstance(shape.bsdf(), ClassicBSDF) and shape.bsdf().straight_through
+               for shape in scene.shapes())
 
 
 def has_ambient(scene: mi.Scene) -> bool:

@@ -91,13 +91,14 @@ class Pool:
     def pending_slots(self) -> np.ndarray:
         return np.flatnonzero(self.records.s_pending.numpy())
 
-    def settle_shadows(self, scene, slots: np.ndarray) -> int:
+    def settle_shadows(self, scene, slots: np.ndarray, settings) -> int:
         """Trace the pending shadow rays of ``slots`` (paths stay where they
         are). Returns the number traced."""
         if len(slots) == 0:
             return 0
         index = mi.UInt32(np.ascontiguousarray(slots, np.uint32))
-        L, pending = run_shadow_wave(scene, dr.gather(self.record, self.records, index))
+        L, pending = run_shadow_wave(scene, dr.gather(self.record, self.records, index),
+                                     settings)
         dr.eval(L, pending)
         dr.scatter(self.records.L, L, index)
         dr.scatter(self.records.s_pending, pending, index)

@@ -137,7 +137,9 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
                             whitted=options.style == "whitted",
                             ambient=options.style == "whitted" and classic.has_ambient(scene),
                             background=options.background,
-                            split_delta=options.split_delta)
+                            split_delta=options.split_delta,
+                            filtered_shadows=(options.style == "whitted"
+                                              and classic.has_straight_transmission(scene)))
     capacity = options.pool_capacity
     largest_wave = min(options.wave_size or capacity, capacity)
     pool = Pool.acquire(capacity, record_type(options.split_delta))
@@ -285,7 +287,7 @@ def _settle_and_develop(scene, pool: Pool, stages: WaveStages):
     shadow rays traced and what :func:`develop` returns."""
     settled = 0
     if pool.n_alive and stages.settings.deferred:
-        settled = pool.settle_shadows(scene, pool.pending_slots())
+        settled = pool.settle_shadows(scene, pool.pending_slots(), stages.settings)
     return (settled, *develop(stages.camera.sensor.film(), stages.block, pool))
 
 
