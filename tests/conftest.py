@@ -46,6 +46,18 @@ def mirror_glass_scene(res: int = 24) -> dict:
     }
 
 
+def front_view(res: int = 8, **shapes) -> mi.Scene:
+    """These shapes seen by an orthographic camera at z = 5 looking down -z
+    (the view spans -1..1), box-filtered: every pixel sees what is straight
+    ahead of it."""
+    look = mi.ScalarTransform4f().look_at(origin=[0, 0, 5], target=[0, 0, 0], up=[0, 1, 0])
+    return mi.load_dict({"type": "scene",
+                         "sensor": {"type": "orthographic", "to_world": look,
+                                    "film": {"type": "hdrfilm", "width": res, "height": res,
+                                             "rfilter": {"type": "box"}}},
+                         **shapes})
+
+
 def envmap_scene(res: int = 20) -> dict:
     """A diffuse floor and a rough plastic sphere under an environment map
     (a bright patch of sky over a dim gradient, made in code)."""

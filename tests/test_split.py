@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import timebound
-from conftest import compare_means, mirror_glass_scene, per_seed_means
+from conftest import compare_means, front_view, mirror_glass_scene, per_seed_means
 
 SEEDS = range(8)
 
@@ -49,19 +49,12 @@ def _half_mirror_before_a_light() -> mi.Scene:
     """A sheet that reflects half and lets half through, an area light
     behind it, darkness in front: every camera sample sees 0.5 of the
     light's radiance through the sheet and nothing in the mirror."""
-    look = mi.ScalarTransform4f().look_at(origin=[0, 0, 5], target=[0, 0, 0], up=[0, 1, 0])
-    return mi.load_dict({
-        "type": "scene",
-        "sensor": {"type": "orthographic", "to_world": look,
-                   "film": {"type": "hdrfilm", "width": 8, "height": 8,
-                            "rfilter": {"type": "box"}}},
-        "sheet": {"type": "rectangle", "to_world": mi.ScalarTransform4f().scale(3),
-                  "bsdf": {"type": "classic", "diffuse_reflectance": 0.0,
-                           "specular_reflectance": 0.5, "specular_transmittance": 0.5}},
-        "light": {"type": "rectangle",
-                  "to_world": mi.ScalarTransform4f().translate([0, 0, -1]).scale(3),
-                  "emitter": {"type": "area", "radiance": 1.0}},
-    })
+    return front_view(
+        sheet={"type": "rectangle", "to_world": mi.ScalarTransform4f().scale(3),
+               "bsdf": {"type": "classic", "diffuse_reflectance": 0.0,
+                        "specular_reflectance": 0.5, "specular_transmittance": 0.5}},
+        light={"type": "rectangle", "to_world": mi.ScalarTransform4f().translate([0, 0, -1])
+               .scale(3), "emitter": {"type": "area", "radiance": 1.0}})
 
 
 def test_split_takes_the_choice_out_of_the_noise():

@@ -9,7 +9,7 @@ import pytest
 import mitsuba as mi
 import timebound
 
-from conftest import compare_means, envmap_scene, mirror_glass_scene, per_seed_means
+from conftest import compare_means, envmap_scene, front_view, mirror_glass_scene, per_seed_means
 
 SEEDS = range(8)
 SPP = 32
@@ -74,17 +74,9 @@ def test_ambient_is_the_flat_term_of_whitted_only():
     """No light at all: Whitted shows a classic BSDF's ambient colour, exactly;
     path shows black."""
     ambient = [0.3, 0.2, 0.1]
-    scene = mi.load_dict({
-        "type": "scene",
-        "sensor": {"type": "orthographic",
-                   "to_world": mi.ScalarTransform4f().look_at(origin=[0, 0, 5], target=[0, 0, 0],
-                                                                up=[0, 1, 0]),
-                   "film": {"type": "hdrfilm", "width": 8, "height": 8,
-                            "rfilter": {"type": "box"}}},
-        "glowing": {"type": "rectangle", "to_world": mi.ScalarTransform4f().scale(2),
-                    "bsdf": {"type": "classic", "diffuse_reflectance": 0.5,
-                             "ambient": {"type": "rgb", "value": ambient}}},
-    })
+    scene = front_view(glowing={"type": "rectangle", "to_world": mi.ScalarTransform4f().scale(2),
+                                "bsdf": {"type": "classic", "diffuse_reflectance": 0.5,
+                                         "ambient": {"type": "rgb", "value": ambient}}})
     whitted = timebound.render(scene, spp=4, style="whitted", reconstruct="none")
     assert np.allclose(whitted.image, ambient, rtol=1e-6)
     assert whitted.report.style == "whitted"
@@ -102,17 +94,9 @@ def test_style_is_validated_everywhere():
 def test_background_is_what_whitted_misses_return():
     """An empty view returns the background; a mirror shows it at its
     weight. Only the whitted style takes a background."""
-    scene = mi.load_dict({
-        "type": "scene",
-        "sensor": {"type": "orthographic",
-                   "to_world": mi.ScalarTransform4f().look_at(origin=[0, 0, 5], target=[0, 0, 0],
-                                                                up=[0, 1, 0]),
-                   "film": {"type": "hdrfilm", "width": 8, "height": 8,
-                            "rfilter": {"type": "box"}}},
-        "mirror": {"type": "rectangle", "to_world": mi.ScalarTransform4f().scale(0.5),
-                   "bsdf": {"type": "classic", "diffuse_reflectance": 0.0,
-                            "specular_reflectance": 0.25}},
-    })
+    scene = front_view(mirror={"type": "rectangle", "to_world": mi.ScalarTransform4f().scale(0.5),
+                               "bsdf": {"type": "classic", "diffuse_reflectance": 0.0,
+                                        "specular_reflectance": 0.25}})
     background = (0.2, 0.4, 0.8)
     image = timebound.render(scene, spp=4, style="whitted", background=background,
                              reconstruct="none").image

@@ -150,22 +150,6 @@ class ClassicBSDF(mi.BSDF):
         wi = mi.Vector3f(si.wi.x, si.wi.y, dr.abs(si.wi.z))
         return wi, mi.Vector3f(wo.x, wo.y, dr.mulsign(wo.z, si.wi.z))
 
-    def eval(self, ctx, si, wo, active=True):
-        enabled = self._enabled(ctx)
-        if not ("diffuse" in enabled or "highlight" in enabled):
-            return mi.Color3f(0.0)
-        prob = self._probabilities(enabled, si, active)
-        wi_f, wo_f = self._flipped(si, wo)
-        return self._eval_pdf_smooth(enabled, prob, si, wi_f, wo_f, active)[0]
-
-    def pdf(self, ctx, si, wo, active=True):
-        enabled = self._enabled(ctx)
-        if not ("diffuse" in enabled or "highlight" in enabled):
-            return mi.Float(0.0)
-        prob = self._probabilities(enabled, si, active)
-        wi_f, wo_f = self._flipped(si, wo)
-        return self._eval_pdf_smooth(enabled, prob, si, wi_f, wo_f, active)[1]
-
     def eval_pdf(self, ctx, si, wo, active=True):
         enabled = self._enabled(ctx)
         if not ("diffuse" in enabled or "highlight" in enabled):
@@ -173,6 +157,12 @@ class ClassicBSDF(mi.BSDF):
         prob = self._probabilities(enabled, si, active)
         wi_f, wo_f = self._flipped(si, wo)
         return self._eval_pdf_smooth(enabled, prob, si, wi_f, wo_f, active)
+
+    def eval(self, ctx, si, wo, active=True):
+        return self.eval_pdf(ctx, si, wo, active)[0]
+
+    def pdf(self, ctx, si, wo, active=True):
+        return self.eval_pdf(ctx, si, wo, active)[1]
 
     # ---- sampling ------------------------------------------------------------
     def sample(self, ctx, si, sample1, sample2, active=True):
