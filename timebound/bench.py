@@ -596,6 +596,30 @@ WORKERS = {
 }
 
 
+#: Progress steps of each study (calls of its ``progress``), by rounds.
+STEPS = {"equal-spp": lambda rounds: rounds * len(EQUAL_SPP_METHODS),
+         "profile": lambda rounds: 1,
+         "specialize": lambda rounds: rounds * 2 * len(SPECIALIZE_CASES),
+         "selection": lambda rounds: 1,
+         "load": lambda rounds: len(LOAD_FILES),
+         "deadline": lambda rounds: rounds * 2 * len(DEADLINE_SCENES),
+         "error": lambda rounds: len(ERROR_METHODS)}
+#: ``--full``: the real study (rounds, reps); the defaults take minutes.
+FULL = (5, 5)
+
+
+def _progress_bar(study: str, rounds: int):
+    """A progress callback for a study: a bar with the step's message."""
+    from tqdm import tqdm
+    bar = tqdm(total=STEPS[study](rounds), desc=study, file=sys.stderr, unit="step",
+               bar_format="{n}/{total} {bar:20} [{elapsed}<{remaining}] {desc}")
+
+    def step(message: str) -> None:
+        bar.set_description_str(message, refresh=False)
+        bar.update()
+    return step, bar.close
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="timebound bench")
     sub = parser.add_subparsers(dest="study")
@@ -603,6 +627,8 @@ def main(argv=None) -> int:
         p = sub.add_parser(name)
         p.add_argument("--rounds", type=int, default=3)
         p.add_argument("--reps", type=int, default=2)
+        p.add_argument("--full", action="store_true",
+                       help=f"the real study: --rounds {FULL[0]} --reps {FULL[1]}")
         p.add_argument("--no-write", action="store_true", help="print, do not update BENCHMARKS.md")
     for name, (_, arguments) in WORKERS.items():
         w = sub.add_parser(name)
@@ -614,10 +640,13 @@ def main(argv=None) -> int:
         return 0
     studies = [args.study] if args.study else list(STUDIES)
     for study in studies:
-        rounds = getattr(args, "rounds", 3)
-        reps = getattr(args, "reps", 2)
-        body = STUDIES[study](rounds=rounds, reps=reps,
-                              progress=lambda m: print(m, file=sys.stderr))
+        rounds, reps = FULL if getattr(args, "full", False) else (
+            getattr(args, "rounds", 3), getattr(args, "reps", 2))
+        step, close = _progress_bar(study, rounds)
+        try:
+            body = STUDIES[study](rounds=rounds, reps=reps, progress=step)
+        finally:
+            close()
         print(body)
         if not getattr(args, "no_write", False):
             write_section(study, body, f"timebound bench {study} --rounds {rounds} --reps {reps}")
