@@ -224,9 +224,11 @@ def profile(rounds: int, reps: int, scene: str = "cornell-box.xml", spp: int = 6
 
 
 SPD = ROOT.parent / "shared" / "scenes" / "spd"
+TACHYON = ROOT.parent / "shared" / "scenes" / "tachyon"
 ERROR_SCENES = {"cornell-box.xml": {"res": "128"}, "two-spheres.xml": {}, "env-lit.xml": {}}
-if (SPD / "teapot.nff").exists():
-    ERROR_SCENES[str(SPD / "teapot.nff")] = {}
+for classic_scene in (SPD / "teapot.nff", TACHYON / "sc98.dat"):
+    if classic_scene.exists():
+        ERROR_SCENES[str(classic_scene)] = {}
 
 
 def _scene_path(name: str) -> Path:
