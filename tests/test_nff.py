@@ -7,6 +7,7 @@ import math
 import warnings
 from pathlib import Path
 
+import drjit as dr
 import numpy as np
 import pytest
 
@@ -315,25 +316,56 @@ def _eval_normal_incidence(bsdf_dict) -> np.ndarray:
 
 def test_classic_material_has_every_term_of_the_spd_model():
     colour = (1.0, 0.5, 0.25)
-    shiny = material_to_bsdf(colour, 0.3, 0.5, 3, 0, 1)
+    # W = Kd + Ks + T + 2 Ks / (Shine + 1) = 0.2 + 0.3 + 0 + 0.15 <= 1: as given.
+    shiny = material_to_bsdf(colour, 0.2, 0.3, 3, 0, 1)
     assert shiny == {"type": "classic",
-                     "diffuse_reflectance": {"type": "rgb", "value": [0.3, 0.15, 0.075]},
-                     "highlight_reflectance": 0.5, "exponent": 3.0, "specular_reflectance": 0.5}
+                     "diffuse_reflectance": {"type": "rgb", "value": [0.2, 0.1, 0.05]},
+                     "highlight_reflectance": 0.3, "exponent": 3.0, "specular_reflectance": 0.3}
     # Along the mirror direction the Phong highlight is Ks / pi, the
     # diffuse term Kd * C / pi (times the cosine, 1 here).
     np.testing.assert_allclose(_eval_normal_incidence(shiny),
-                               (np.multiply(colour, 0.3) + 0.5) / math.pi, rtol=1e-5)
-    # Kd + Ks + T = 2: every weight halves; the glass refracts by its ior.
+                               (np.multiply(colour, 0.2) + 0.3) / math.pi, rtol=1e-5)
+    # W = 0.8 + 0.6 + 0.6 + 1.2 / 101 > 1: every weight, the highlight's too,
+    # is divided by W; the glass refracts by its ior.
     glass = material_to_bsdf(colour, 0.8, 0.6, 100, 0.6, 1.5)
-    assert glass["specular_transmittance"] == pytest.approx(0.3) and glass["ior"] == 1.5
-    assert glass["specular_reflectance"] == pytest.approx(0.3)
-    assert glass["diffuse_reflectance"]["value"][0] == pytest.approx(0.4)
+    w = 2.0 + 1.2 / 101
+    assert glass["specular_transmittance"] == pytest.approx(0.6 / w) and glass["ior"] == 1.5
+    assert glass["specular_reflectance"] == pytest.approx(0.6 / w)
+    assert glass["highlight_reflectance"] == pytest.approx(0.6 / w)
+    assert glass["diffuse_reflectance"]["value"][0] == pytest.approx(0.8 / w)
     # Shine below 1 is read as 1 (the BSDF's smallest exponent).
     assert material_to_bsdf(colour, 0, 0.5, 0, 0, 1)["exponent"] == 1.0
     for d in (shiny, glass):
         mi.load_dict(d)
     with pytest.raises(ValueError, match="index of refraction"):
         material_to_bsdf(colour, 0, 0, 1, 0.9, 0)
+
+
+@needs_spd
+def test_no_spd_material_reflects_more_than_it_receives():
+    """The SPD teapot's floor (Kd = Ks = 0.5, Shine 4.8) would reflect up to
+    1.17 and make a path tracer's estimate diverge; scaled, every material of
+    the SPD reflects at most 1: its albedo bound, and the mean sample weight
+    of its BSDF from a few directions (within five standard errors)."""
+    materials = {tuple(float(x) for x in line.split()[1:9])
+                 for path in SPD_FILES for line in path.read_text().splitlines()
+                 if line.startswith("f ")}
+    rng = np.random.default_rng(2)
+    n = 100_000
+    for m in materials:
+        d = material_to_bsdf(m[0:3], *m[3:8])
+        kd = max(d["diffuse_reflectance"]["value"])
+        bound = (kd + d.get("specular_reflectance", 0) + d.get("specular_transmittance", 0)
+                 + 2 * d.get("highlight_reflectance", 0) / (d.get("exponent", 1) + 1))
+        assert bound <= 1 + 1e-9, m
+        bsdf = mi.load_dict(d)
+        for cos_i in (1.0, 0.5, 0.1):
+            si = dr.zeros(mi.SurfaceInteraction3f, n)
+            si.wi = mi.Vector3f(math.sqrt(1 - cos_i ** 2), 0, cos_i)
+            _, weight = bsdf.sample(mi.BSDFContext(), si, mi.Float(rng.random(n)),
+                                    mi.Point2f(rng.random(n), rng.random(n)))
+            w = np.array(weight).max(axis=0)
+            assert w.mean() <= 1 + 5 * w.std() / math.sqrt(n), (m, cos_i, w.mean())
 
 
 def test_portable_material_weights_add_up_and_normalise():

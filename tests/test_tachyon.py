@@ -389,17 +389,20 @@ def _find(d: dict, kind: str) -> list[dict]:
 
 
 def test_classic_material_has_every_term_of_tachyons_shader():
-    # transtest's right sphere: Kd 0.5, opacity 0.3 -> T 0.7, W = 1.2.
+    # transtest's right sphere, Kd 0.5, opacity 0.3 -> T 0.7, with a Phong
+    # highlight 0.4 of exponent 20: W = 0.5 + 0.7 + 2 * 0.4 / 21 > 1 divides
+    # every weight (the ambient term is no reflection: kept).
+    w = 1.2 + 0.8 / 21
     glass = tachyon.material_to_bsdf((1, 0.5, 0.5), 0.5, 0.0, 0.3, phong=(0.4, 20, "PLASTIC"),
                                      ambient=0.1)
     assert glass == {"type": "classic",
                      "diffuse_reflectance": {"type": "rgb", "value": pytest.approx(
-                         [0.5 / 1.2, 0.25 / 1.2, 0.25 / 1.2])},
-                     "specular_transmittance": pytest.approx(0.7 / 1.2),
-                     "highlight_reflectance": 0.4, "exponent": 20.0,
+                         [0.5 / w, 0.25 / w, 0.25 / w])},
+                     "specular_transmittance": pytest.approx(0.7 / w),
+                     "highlight_reflectance": pytest.approx(0.4 / w), "exponent": 20.0,
                      "ambient": {"type": "rgb", "value": pytest.approx([0.1, 0.05, 0.05])}}
     # A METAL highlight takes the colour; a textured one the texture.
-    metal = tachyon.material_to_bsdf((1, 0.5, 0), 0.5, 0.5, 1.0, phong=(0.4, 20, "METAL"))
+    metal = tachyon.material_to_bsdf((1, 0.5, 0), 0.4, 0.5, 1.0, phong=(0.4, 20, "METAL"))
     assert metal["highlight_reflectance"]["value"] == pytest.approx([0.4, 0.2, 0.0])
     assert metal["specular_reflectance"] == 0.5 and "specular_transmittance" not in metal
 
@@ -407,8 +410,8 @@ def test_classic_material_has_every_term_of_tachyons_shader():
         return {"type": "checkerboard", "color0": scale, "color1": 0.0}
 
     textured = tachyon.material_to_bsdf((1, 1, 1), 0.8, 0.0, 1.0, checker,
-                                        phong=(0.5, 8, "METAL"), ambient=0.2)
-    assert textured["diffuse_reflectance"] == checker(0.8)
+                                        phong=(0.5, 9, "METAL"), ambient=0.2)
+    assert textured["diffuse_reflectance"] == checker(0.8)   # W = 0.9: as given
     assert textured["highlight_reflectance"] == checker(0.5)
     assert textured["ambient"] == checker(0.2)
     for d in (glass, metal, textured):

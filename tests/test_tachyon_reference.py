@@ -6,13 +6,16 @@ The bounds, from what the two renderers can and cannot share:
 
 * FLIP against Tachyon's image below that of Mitsuba's ``path`` style (the
   whitted style is the one that draws these scenes as Tachyon does), and
-  below half that of a flat image of the reference's mean colour (the
-  structure is there: measured 0.13-0.38 times, the noise of 8-16 spp
+  below 0.6 times that of a flat image of the reference's mean colour (the
+  structure is there: measured 0.13-0.47 times, the noise of 8-16 spp
   included);
-* the mean colour within 0.1 per channel (measured at most 0.075, on the
+* the mean colour within 0.12 per channel (measured at most 0.106, on the
   teapot): the lights are Tachyon's (``classic_light``, no falloff), the
-  shading terms and the filtered shadows too, but wood and the other
-  procedural textures fall back to the colour, as the reader warns.
+  shading terms and the filtered shadows too, but a material that would
+  reflect more than it receives is scaled down (the teapot's floor, Kd = Ks
+  = 0.5 with a broad highlight, by 1.17: a path tracer diverges on it
+  otherwise), and wood and the other procedural textures fall back to the
+  colour, as the reader warns.
 
 Tachyon writes its frame buffer to PNG without a transfer curve, so the
 PNG's values compare with the linear render directly.
@@ -64,6 +67,6 @@ def test_whitted_matches_tachyons_render(name):
     error = {k: metrics.flip(v, reference, hdr=False)
              for k, v in (("whitted", whitted), ("path", path), ("flat", flat))}
     assert error["whitted"] < error["path"], error
-    assert error["whitted"] < 0.5 * error["flat"], error
+    assert error["whitted"] < 0.6 * error["flat"], error
     mean_difference = np.abs(whitted.mean(axis=(0, 1)) - reference.mean(axis=(0, 1)))
-    assert mean_difference.max() <= 0.1, (mean_difference, error)
+    assert mean_difference.max() <= 0.12, (mean_difference, error)

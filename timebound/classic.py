@@ -16,14 +16,20 @@ Lobes, each weighted by a texture (or a colour, or a float):
   direction and ``wo``) or ``"blinn"`` (``cos`` of the half vector's angle to
   the normal): ``H cos^n / pi``. Lit by a point light of intensity
   ``pi I``, it gives ``H cos^n N.L I``: the classic highlight, times the
-  cosine a BSDF must carry. Its albedo is at most ``2H / (n + 1)`` (Phong);
-  the highlight is not normalised, as in the classic model;
+  cosine a BSDF must carry. Its albedo is at most ``2H / (n + 1)`` for
+  Phong (:func:`highlight_albedo`); the highlight is not normalised, as in
+  the classic model;
 * ``specular_reflectance`` (``Ks``): a perfect mirror, weight ``Ks``;
 * ``specular_transmittance`` (``T``): a transmitted ray, weight ``T``,
   refracted by ``ior`` (relative to the outside; ``ior = 1``, the default,
   goes straight through, as Tachyon's transparency does). No Fresnel term
   and no ``1/eta^2`` radiance scaling: the classic ``T * trace(refracted)``.
   Total internal reflection transmits nothing.
+
+The albedo is at most ``Kd + Ks + T`` plus the highlight's (for ``Kd`` the
+largest channel): keep it at or below 1 for a path tracer, or energy can
+grow from bounce to bounce and the estimate has no finite variance. The
+readers scale their weights so (:func:`timebound.scenes.nff.material_to_bsdf`).
 
 The surface is two-sided: the reflection lobes reflect on the side the light
 comes from, and transmission crosses to the other. ``ambient`` (Tachyon's
@@ -54,6 +60,14 @@ _LOBE_FLAGS = {
     "mirror": lambda: mi.BSDFFlags.DeltaReflection,
     "transmission": lambda: mi.BSDFFlags.DeltaTransmission,
 }
+
+
+def highlight_albedo(weight: float, exponent: float, model: str = "phong") -> float:
+    """The most a highlight lobe of this weight and exponent reflects:
+    ``weight * 2 / (n + 1)`` for Phong (the cosine lobe's integral over the
+    sphere, times 1/pi), ``weight * 8 / (n + 1)`` for Blinn (its
+    half-vector lobe maps to directions with a Jacobian of at most 4)."""
+    return weight * (2.0 if model == "phong" else 8.0) / (exponent + 1.0)
 
 
 class ClassicBSDF(mi.BSDF):

@@ -44,6 +44,7 @@ from dataclasses import dataclass, field
 import mitsuba as mi
 import numpy as np
 
+from .. import classic
 from .errors import SceneFormatError
 
 #: The material of primitives that come before any ``f`` (the SPD always
@@ -660,10 +661,13 @@ def material_to_bsdf(color, kd: float, ks: float, shine: float, t: float, ior: f
     with exactly these terms: diffuse reflectance ``Kd*C`` (C clamped to
     0..1), a white Phong highlight of weight ``Ks`` and exponent ``Shine``
     (at least 1), a white mirror of weight ``Ks`` and transmission ``T``
-    refracted by ``ior`` (relative to air). With ``W = Kd + Ks + T`` above 1
-    (negative weights read as 0) every weight is divided by ``W``, so that
-    no surface reflects more than it receives, but for the highlight's own
-    small share (at most ``2 Ks / (Shine + 1)``).
+    refracted by ``ior`` (relative to air). With ``W = Kd + Ks + T +
+    2 Ks / (Shine + 1)`` (the last term the most the highlight reflects;
+    negative weights read as 0) above 1, every weight, the highlight's too,
+    is divided by ``W``, so that no surface reflects more than it receives:
+    otherwise energy grows from bounce to bounce (the SPD teapot's floor,
+    Kd = Ks = 0.5, would reflect up to 1.17) and a path tracer's estimate
+    has no finite variance.
 
     ``portable=True`` builds it from Mitsuba's own plugins instead, for files
     that Mitsuba must render without timebound (:func:`portable_bsdf`).
@@ -671,11 +675,12 @@ def material_to_bsdf(color, kd: float, ks: float, shine: float, t: float, ior: f
     if portable:
         return portable_bsdf(color, kd, ks, t, ior)
     kd, ks, t = (max(float(x), 0.0) for x in (kd, ks, t))
-    scale = 1.0 / max(1.0, kd + ks + t)
+    exponent = max(float(shine), 1.0)
+    scale = 1.0 / max(1.0, kd + ks + t + classic.highlight_albedo(ks, exponent))
     colour = [min(max(float(c), 0.0), 1.0) * kd * scale for c in color]
     bsdf = {"type": "classic", "diffuse_reflectance": {"type": "rgb", "value": colour}}
     if ks > 0:
-        bsdf.update(highlight_reflectance=ks * scale, exponent=max(float(shine), 1.0),
+        bsdf.update(highlight_reflectance=ks * scale, exponent=exponent,
                     specular_reflectance=ks * scale)
     if t > 0:
         if not ior > 0:

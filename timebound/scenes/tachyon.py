@@ -80,6 +80,7 @@ from typing import Callable
 import mitsuba as mi
 import numpy as np
 
+from .. import classic
 from . import nff
 from .errors import SceneFormatError
 
@@ -1150,8 +1151,9 @@ def material_to_bsdf(color, diffuse: float, specular: float, opacity: float,
     dict with values ``colour * scale``), an untinted mirror ``Ks`` and a
     straight-through transmission ``T = 1 - opacity`` (no refraction, no
     Fresnel term), normalised as Tachyon does not: with ``W = Kd + Ks + T``
-    above 1 each weight is divided by ``W``, so that no surface reflects more
-    than it receives (a path tracer needs that; Tachyon stops at RAYDEPTH).
+    plus the most the highlight reflects (``2 w / (n + 1)``) above 1, each
+    weight is divided by ``W``, so that no surface reflects more than it
+    receives (a path tracer needs that; Tachyon stops at RAYDEPTH).
     ``phong = (weight, exponent, PLASTIC|METAL)`` is the Phong highlight,
     white for PLASTIC and tinted by the colour for METAL, as Tachyon's; and
     ``ambient`` is ``Ka``: the flat term ``Ka*C`` that
@@ -1164,7 +1166,9 @@ def material_to_bsdf(color, diffuse: float, specular: float, opacity: float,
         return portable_bsdf(color, diffuse, specular, opacity, texture)
     kd, ks = max(float(diffuse), 0.0), max(float(specular), 0.0)
     t = min(max(1.0 - float(opacity), 0.0), 1.0)
-    norm = max(kd + ks + t, 1.0)
+    weight, exponent, kind = phong
+    weight, exponent = max(float(weight), 0.0), max(float(exponent), 1.0)
+    norm = max(kd + ks + t + classic.highlight_albedo(weight, exponent), 1.0)
 
     def coloured(scale: float):
         if texture is not None:
@@ -1176,10 +1180,10 @@ def material_to_bsdf(color, diffuse: float, specular: float, opacity: float,
         bsdf["specular_reflectance"] = ks / norm
     if t > 0:
         bsdf["specular_transmittance"] = t / norm
-    weight, exponent, kind = phong
     if weight > 0:
-        bsdf.update(highlight_reflectance=coloured(weight) if kind == "METAL" else float(weight),
-                    exponent=max(float(exponent), 1.0))
+        highlight = weight / norm
+        bsdf.update(highlight_reflectance=coloured(highlight) if kind == "METAL" else highlight,
+                    exponent=exponent)
     if ambient > 0:
         bsdf["ambient"] = coloured(float(ambient))
     return bsdf
