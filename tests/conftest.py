@@ -3,6 +3,7 @@ renderers' per-pixel means over independent seeds."""
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -108,15 +109,17 @@ def per_seed_means(render_one, seeds) -> np.ndarray:
 
 
 def compare_means(a: np.ndarray, b: np.ndarray, z_max: float = 4.5,
-                  outlier_share: float = 0.01, mean_rel: float = 0.01):
+                  outlier_share: float = 0.01):
     """Do two stacks of independent renders (seeds x H x W x 3) estimate the
     same image? Per pixel and channel, Welch's statistic
     ``z = (mean_a - mean_b) / sqrt(var_a/n_a + var_b/n_b)`` uses the
     variance measured over the seeds. With n = 8 seeds per side a |z| above
     4.5 has a probability below 0.1% for matching means, so more than 1% of
     such values (with a floor of two, so that one firefly cannot decide) is a
-    real difference; and the mean intensities must agree within 1%. Returns
-    a dict of the figures for the failure message."""
+    real difference; and the same statistic on the whole image's mean (the
+    seeds' image means and their variance) must stay below 4.5 too, which
+    catches a small bias spread over every pixel. Returns a dict of the
+    figures for the failure message."""
     na, nb = len(a), len(b)
     mean_a, mean_b = a.mean(0), b.mean(0)
     # Float32 accumulation in the film (in whatever order the atomics land)
@@ -128,10 +131,15 @@ def compare_means(a: np.ndarray, b: np.ndarray, z_max: float = 4.5,
     z = diff / se
     outliers = int(np.count_nonzero(z > z_max))
     allowed = max(2, int(outlier_share * z.size))
-    rel = abs(mean_a.mean() - mean_b.mean()) / max(mean_b.mean(), 1e-12)
+    image_a, image_b = a.mean(axis=(1, 2, 3)), b.mean(axis=(1, 2, 3))
+    image_rounding = 1e-5 * max(abs(image_a.mean()), abs(image_b.mean())) + 1e-9
+    image_se = math.sqrt(image_a.var(ddof=1) / na + image_b.var(ddof=1) / nb
+                         + image_rounding ** 2)
+    image_z = abs(image_a.mean() - image_b.mean()) / image_se
+    rel = abs(image_a.mean() - image_b.mean()) / max(abs(image_b.mean()), 1e-12)
     figures = {"outliers": outliers, "allowed": allowed, "max_z": float(z.max()),
-               "mean_rel_diff": float(rel)}
-    return outliers <= allowed and rel <= mean_rel, figures
+               "image_z": float(image_z), "mean_rel_diff": float(rel)}
+    return outliers <= allowed and image_z <= z_max, figures
 
 
 @pytest.fixture(scope="session")

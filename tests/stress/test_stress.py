@@ -3,7 +3,8 @@
 Invariants checked on each, in both shadow modes: no NaN or Inf; no pixel
 below zero by more than a relative 1e-6 once all work is done (deferred
 light taken back must cancel); deferred and immediate agree to float
-precision (same seed, same random numbers).
+precision (same seed, same random numbers). On the scenes of sidedness and
+grazing angles, the converged image also agrees with Mitsuba's ``path``.
 """
 
 import numpy as np
@@ -101,6 +102,47 @@ def degenerate_geometry():
             "light": {"type": "point", "position": [1, 3, 2], "intensity": {"type": "rgb", "value": 20}}}
 
 
+def grazing():
+    """Light and view skimming a floor: cosines near zero on both sides."""
+    return {"type": "scene", "sensor": camera(origin=(0, 0.02, 6), target=(0, 0, -6)),
+            "floor": floor(20.0),
+            "ball": {"type": "sphere", "center": [0, 0.3, 0], "radius": 0.3},
+            "light": {"type": "point", "position": [-30, 0.05, 0],
+                      "intensity": {"type": "rgb", "value": 5e3}}}
+
+
+def sidedness():
+    """One-sided, two-sided and flipped polygons, seen from both sides, and
+    the classic BSDF (two-sided, glass)."""
+    def panel(x, yaw, bsdf, flip=False):
+        return {"type": "rectangle", "flip_normals": flip,
+                "to_world": T().translate([x, 0.6, 0]).rotate([0, 1, 0], yaw).scale(0.4),
+                "bsdf": bsdf}
+    # Distinct reflectances: Mitsuba would merge the panels into one mesh,
+    # which it cannot do with a flipped one.
+    def grey(value):
+        return {"type": "diffuse", "reflectance": {"type": "rgb", "value": value}}
+    return {"type": "scene", "sensor": camera(origin=(0, 1, 4)), "floor": floor(),
+            "front": panel(-1.2, 0, grey(0.5)),
+            "back": panel(-0.4, 180, grey(0.6)),
+            "flipped": panel(0.4, 0, grey(0.7), flip=True),
+            "two-sided": panel(1.2, 180, {"type": "twosided", "bsdf": grey(0.8)}),
+            "classic glass": {"type": "sphere", "center": [0, 1.4, 0], "radius": 0.3,
+                              "bsdf": {"type": "classic", "diffuse_reflectance": 0.2,
+                                       "highlight_reflectance": 0.2, "exponent": 8.0,
+                                       "specular_reflectance": 0.2,
+                                       "specular_transmittance": 0.4, "ior": 1.5}},
+            "light": {"type": "point", "position": [0, 3, -2], "intensity": {"type": "rgb", "value": 20}}}
+
+
+def camera_on_a_surface():
+    """The eye 1e-4 above a floor, looking along it."""
+    return {"type": "scene", "sensor": camera(origin=(0, 1e-4, 2), target=(0, 1e-4, -2),
+                                              near=1e-5),
+            "floor": floor(), "ball": {"type": "sphere", "center": [0, 0.2, 0], "radius": 0.2},
+            "light": {"type": "point", "position": [1, 2, 2], "intensity": {"type": "rgb", "value": 10}}}
+
+
 CASES = {
     "1000 point lights": (many_lights, -1),
     "a light 1e12 times another": (bright_and_dim, -1),
@@ -112,6 +154,9 @@ CASES = {
     "tiny occluder on a huge floor": (tiny_occluder_on_huge_floor, -1),
     "resting cube, coplanar floors": (resting_and_coplanar, -1),
     "zero-area triangles, zero-radius sphere": (degenerate_geometry, -1),
+    "grazing light and view": (grazing, -1),
+    "one-sided, two-sided and flipped polygons, classic glass": (sidedness, 32),
+    "camera 1e-4 above a surface": (camera_on_a_surface, -1),
 }
 
 
@@ -132,6 +177,22 @@ def test_invariants(case, policy):
         images[shadows] = image
     scale = max(float(np.abs(images["immediate"]).max()), 1e-30)
     assert np.abs(images["deferred"] - images["immediate"]).max() <= 1e-5 * scale, case
+
+
+@pytest.mark.parametrize("case", ["grazing light and view",
+                                  "one-sided, two-sided and flipped polygons, classic glass",
+                                  "camera 1e-4 above a surface"])
+def test_converges_to_path(case):
+    from conftest import compare_means, per_seed_means
+    make, max_depth = CASES[case]
+    scene = mi.load_dict(make())
+    path = mi.load_dict({"type": "path", "max_depth": max_depth})
+    ours = per_seed_means(lambda s: timebound.render(scene, spp=16, seed=s,
+                                                     max_depth=max_depth).image, range(8))
+    theirs = per_seed_means(lambda s: mi.render(scene, integrator=path, spp=16, seed=100 + s),
+                            range(8))
+    same, figures = compare_means(ours, theirs)
+    assert same, (case, figures)
 
 
 def test_an_occluded_region_is_dark():
