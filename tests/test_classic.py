@@ -152,6 +152,13 @@ def test_the_context_selects_lobes_with_their_full_weight():
     assert np.all(np.array(bsdf.eval(ctx, si, mi.Vector3f(0, 0, 1))) == 0)
 
 
+def test_diffuse_reflectance_is_the_diffuse_lobe_alone():
+    """What reconstruction demodulates by: Kd·C, not the highlight too."""
+    bsdf = _bsdf(diffuse_reflectance=0.3, highlight_reflectance=0.5, exponent=2.0)
+    si = _si(WI["front"], 1)
+    assert np.allclose(np.array(bsdf.eval_diffuse_reflectance(si)), 0.3)
+
+
 def test_flags_list_only_the_lobes_present():
     flags = _bsdf(diffuse_reflectance=0.5, specular_reflectance=0.5).flags()
     assert mi.has_flag(flags, mi.BSDFFlags.DiffuseReflection)

@@ -175,6 +175,11 @@ class ClassicBSDF(mi.BSDF):
     def eval(self, ctx, si, wo, active=True):
         return self.eval_pdf(ctx, si, wo, active)[0]
 
+    def eval_diffuse_reflectance(self, si, active=True):
+        """Kd·C alone (the default would add the highlight seen along the
+        normal): the albedo that reconstruction demodulates by."""
+        return self.textures["diffuse"].eval(si, active)
+
     def pdf(self, ctx, si, wo, active=True):
         return self.eval_pdf(ctx, si, wo, active)[1]
 
