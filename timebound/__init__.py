@@ -4,7 +4,8 @@ converges to what Mitsuba's ``path`` converges to.
 
 ``import timebound`` picks a libLLVM that Dr.Jit accepts, selects the
 ``llvm_ad_rgb`` variant unless a JIT RGB variant is already set, and registers
-the ``timebound`` integrator and the ``classic`` BSDF with Mitsuba.
+the ``timebound`` integrator, the ``classic`` BSDF and the ``classic_light``
+emitter with Mitsuba.
 """
 
 from . import _llvm
