@@ -1,7 +1,8 @@
 """The classic shading model (``<bsdf type="classic">``) is a proper BSDF:
 sampling matches its pdf, its sample weights are eval / pdf, its delta
 lobes go where and weigh what the model says, and path tracers converge on
-it alike."""
+it alike. The classic light (``<emitter type="classic_light">``) is
+Mitsuba's point and spot light where their falloff is the same."""
 
 import math
 
@@ -195,3 +196,37 @@ def test_path_and_timebound_converge_alike_on_classic_materials(path_integrator)
                                                 seed=1000 + s), seeds)
     same, figures = compare_means(ours, theirs)
     assert same, figures
+
+
+def _box_lit_by(light: dict) -> np.ndarray:
+    scene = mi.cornell_box()
+    del scene["light"]
+    scene["sensor"]["film"].update(width=16, height=16)
+    scene["lamp"] = light
+    return np.array(mi.render(mi.load_dict(scene), spp=16, seed=1))
+
+
+def test_classic_light_with_quadratic_falloff_is_mitsubas_point_and_spot():
+    """1 / d^2 falloff makes it exactly Mitsuba's point light, and with a
+    direction exactly its spot (the same linear fall in angle)."""
+    quadratic = {"constant": 0.0, "quadratic": 1.0}
+    ours = _box_lit_by({"type": "classic_light", "position": [0, 0.5, 0.5],
+                        "irradiance": 2.0, **quadratic})
+    theirs = _box_lit_by({"type": "point", "position": [0, 0.5, 0.5], "intensity": 2.0})
+    assert ours.max() > 0 and np.allclose(ours, theirs, rtol=1e-5, atol=1e-7)
+    ours = _box_lit_by({"type": "classic_light", "position": [0, 0.9, 0], "direction": [0, -1, 0],
+                        "cutoff_angle": 30.0, "beam_width": 20.0, **quadratic})
+    theirs = _box_lit_by({"type": "spot", "cutoff_angle": 30.0, "beam_width": 20.0,
+                          "to_world": mi.ScalarTransform4f().look_at(
+                              origin=[0, 0.9, 0], target=[0, 0, 0], up=[0, 0, 1])})
+    assert ours.max() > 0 and np.allclose(ours, theirs, rtol=1e-5, atol=1e-7)
+
+
+def test_classic_light_refuses_what_it_cannot_be():
+    with pytest.raises(Exception, match="constant, linear and quadratic"):
+        mi.load_dict({"type": "classic_light", "constant": 0.0})
+    with pytest.raises(Exception, match="direction must not be zero"):
+        mi.load_dict({"type": "classic_light", "direction": [0, 0, 0]})
+    light = mi.load_dict({"type": "classic_light"})
+    with pytest.raises(Exception, match="emits no rays"):
+        light.sample_ray(0.0, 0.5, mi.Point2f(0.5), mi.Point2f(0.5))
