@@ -230,3 +230,18 @@ def test_classic_light_refuses_what_it_cannot_be():
     light = mi.load_dict({"type": "classic_light"})
     with pytest.raises(Exception, match="emits no rays"):
         light.sample_ray(0.0, 0.5, mi.Point2f(0.5), mi.Point2f(0.5))
+
+
+def test_tachyon_wood_has_forty_light_rings_in_sixty():
+    """Rings about the y axis, the ring coordinate rounded: radii 0-39.5
+    light, 39.5-59.5 black (on the plane x = 0 the angle term vanishes)."""
+    wood = mi.load_dict({"type": "tachyon_wood", "center": [0, 0, 0], "scale": [1, 1, 1],
+                         "weight": 0.5})
+    si = dr.zeros(mi.SurfaceInteraction3f, 4)
+    si.p = mi.Point3f(0.0, 0.0, mi.Float([10.0, 39.0, 40.0, 61.0]))
+    colours = np.array(wood.eval(si)).T
+    light = 0.5 * np.array([0.8, 1.0, 0.2])
+    np.testing.assert_allclose(colours, [light, light, [0, 0, 0], light], rtol=1e-6)
+    assert wood.mean() == pytest.approx(0.5 * (2.0 / 3.0) * (2.0 / 3.0))
+    with pytest.raises(Exception, match="scale must not be zero"):
+        mi.load_dict({"type": "tachyon_wood", "scale": [1, 0, 1]})

@@ -119,16 +119,23 @@ def test_example_tiny_render_is_finite_and_lit(name):
 
 @needs_tachyon
 def test_example_warnings_name_what_was_ignored():
-    with pytest.warns(UserWarning) as record:
-        read_tachyon(TACHYON / "sc98.dat")
-    messages = [str(w.message) for w in record]
-    assert any("TEXFUNC 4" in m and "wood" in m and "sc98.dat:36:" in m for m in messages), messages
-    # The classic BSDF has AMBIENT and PHONG; Mitsuba's own plugins have not.
-    assert not [m for m in messages if "shading terms" in m]
+    # The classic BSDF has AMBIENT, PHONG and Tachyon's wood; Mitsuba's own
+    # plugins have none of them.
+    from timebound.scenes.mitsuba_xml import Recorder
+    recorder = Recorder()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        read_tachyon(TACHYON / "sc98.dat", load=recorder)
+    woods = [w for _, d in recorder.sources.values() for w in _find(d, "tachyon_wood")]
+    # The diffuse term (Kd 0.6) and the ambient one (Ka 0.1) take its colour.
+    assert sorted(w["weight"] for w in woods) == [pytest.approx(0.1), pytest.approx(0.6)]
+    assert all(w["center"] == [10.0, -200.0, 110.3] and w["scale"] == [0.01] * 3
+               for w in woods)
     with pytest.warns(UserWarning) as record:
         read_tachyon(TACHYON / "sc98.dat", portable=True)
     ignored = [str(w.message) for w in record if "shading terms" in str(w.message)]
     assert len(ignored) == 1 and "AMBIENT" in ignored[0] and "PHONG" in ignored[0]
+    assert "TEXFUNC 4 (wood) (1 texture, first on line 36)" in ignored[0]
 
 
 # --------------------------------------------------------------------------

@@ -352,6 +352,52 @@ class ClassicLight(mi.Emitter):
                 f"attenuation={self.attenuation}, spot={self.spot}]")
 
 
+class TachyonWood(mi.Texture):
+    """Tachyon's wood (TEXFUNC 4): ``<texture type="tachyon_wood">``.
+
+    Rings about the texture's y axis in world space: with ``p`` the hit
+    point relative to ``center`` and divided by ``scale`` (per axis), the
+    ring coordinate is ``sqrt(x^2 + z^2) + 3 sin(20 atan(x / z) + y / 150)``
+    rounded down after adding 0.5; of every 60 rings the first 40 are
+    yellow-green (0.8, 1, 0.2), the rest black, as in Tachyon, whatever the
+    material's colour. ``weight`` scales it (the diffuse weight Kd).
+    """
+
+    LIGHT = (0.8, 1.0, 0.2)
+
+    def __init__(self, props: mi.Properties):
+        super().__init__(props)
+        self.center = mi.ScalarVector3f(props.get("center", mi.ScalarVector3f(0.0)))
+        self.scale = mi.ScalarVector3f(props.get("scale", mi.ScalarVector3f(1.0)))
+        if not all(abs(float(v)) > 0 for v in self.scale):
+            raise ValueError(f"tachyon_wood: scale must not be zero, got {list(self.scale)}")
+        self.weight = float(props.get("weight", 1.0))
+
+    def eval(self, si, active=True):
+        p = (mi.Vector3f(si.p) - self.center) / self.scale
+        angle = dr.select(p.z == 0.0, 0.5 * dr.pi, dr.atan(p.x / p.z))
+        ring = dr.sqrt(dr.square(p.x) + dr.square(p.z)) + 3.0 * dr.sin(20.0 * angle + p.y / 150.0)
+        index = dr.trunc(ring + 0.5)
+        grain = index - 60.0 * dr.trunc(index / 60.0)     # C's remainder: keeps the sign
+        light = mi.Color3f(*self.LIGHT) * self.weight
+        return dr.select(active & (grain < 40.0), light, mi.Color3f(0.0))
+
+    def eval_1(self, si, active=True):
+        return dr.mean(self.eval(si, active))
+
+    def mean(self):
+        return self.weight * sum(self.LIGHT) / 3.0 * 40.0 / 60.0
+
+    def is_spatially_varying(self):
+        return True
+
+    def traverse(self, callback):
+        pass
+
+    def to_string(self):
+        return f"TachyonWood[center={list(self.center)}, scale={list(self.scale)}]"
+
+
 def ambient(bsdf: mi.BSDFPtr, si: mi.SurfaceInteraction3f, active) -> mi.Color3f:
     """The flat ambient term of the classic BSDFs among ``bsdf`` (zero for
     every other BSDF), for ``style="whitted"``."""
@@ -392,3 +438,4 @@ def register() -> None:
     current variant."""
     mi.register_bsdf("classic", lambda props: ClassicBSDF(props))
     mi.register_emitter("classic_light", lambda props: ClassicLight(props))
+    mi.register_texture("tachyon_wood", lambda props: TachyonWood(props))

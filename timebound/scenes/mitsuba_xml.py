@@ -34,7 +34,7 @@ CATEGORIES = {
     **dict.fromkeys(("sphere", "rectangle", "disk", "cylinder", "cube", "ply", "obj"), "shape"),
     **dict.fromkeys(("diffuse", "conductor", "dielectric", "twosided", "blendbsdf", "null",
                      "classic", "plastic", "roughplastic"), "bsdf"),
-    **dict.fromkeys(("bitmap", "checkerboard"), "texture"),
+    **dict.fromkeys(("bitmap", "checkerboard", "tachyon_wood"), "texture"),
     **dict.fromkeys(("path", "timebound"), "integrator"),
 }
 _POINTS = ("center", "position", "origin", "target", "up")

@@ -883,10 +883,9 @@ def _make_mesh(name: str, positions: np.ndarray, faces: np.ndarray,
 # Entry points
 # --------------------------------------------------------------------------
 
-def read_nff(path: str | os.PathLike, *, cone_segments: int = CONE_SEGMENTS,
-             portable: bool = False) -> dict:
+def read_nff(path: str | os.PathLike, **options) -> dict:
     """The Mitsuba scene dict of an NFF file (see :func:`read_nff_with_info`)."""
-    return read_nff_with_info(path, cone_segments=cone_segments, portable=portable)[0]
+    return read_nff_with_info(path, **options)[0]
 
 
 def read_nff_with_info(path: str | os.PathLike, *, cone_segments: int = CONE_SEGMENTS,

@@ -93,7 +93,7 @@ SAMPLE_COUNT = nff.SAMPLE_COUNT
 SEGMENTS = nff.CONE_SEGMENTS
 #: Shading terms beyond diffuse, mirror and opacity that the classic BSDF
 #: expresses (timebound.classic); the rest are warned about and ignored.
-CLASSIC_TERMS = ("AMBIENT", "PHONG")
+CLASSIC_TERMS = ("AMBIENT", "PHONG", "TEXFUNC 4 (wood)")
 #: Half side of the square standing in for an infinite PLANE, and half
 #: length of an infinite CYLINDER, in units of the scene's size (the diagonal
 #: of the box around the finite geometry and the camera). At 200 the edge of
@@ -220,10 +220,11 @@ class _Texture:
 
     @property
     def mapping(self) -> str:
-        """'checker', 'sphere', 'cylinder', 'plane' (image maps) or
+        """'checker', 'wood', 'sphere', 'cylinder', 'plane' (image maps) or
         'constant' (TEXFUNC 0 and the procedural textures that fall back to
         the colour)."""
-        return {1: "checker", 7: "sphere", 8: "cylinder", 9: "plane"}.get(self.func, "constant")
+        return {1: "checker", 4: "wood", 7: "sphere", 8: "cylinder",
+                9: "plane"}.get(self.func, "constant")
 
 
 @dataclass
@@ -708,7 +709,9 @@ class _Parser:
                 "UAXIS": (3, "u axis x y z", func == 9),
                 "VAXIS": (3, "v axis x y z", func == 9),
                 "WAXIS": (3, "w axis x y z", False)}).items()}
-        if func not in (0, 1, 7, 8, 9):
+        if func == 4:
+            self.terms.setdefault("TEXFUNC 4 (wood)", []).append(func_line)
+        elif func not in (0, 1, 7, 8, 9):
             name = _TEXFUNC_NAMES.get(func, "unknown texture function")
             self._note(f"TEXFUNC {func}", f"TEXFUNC {func} ({name}; the material colour is used "
                        "instead)", func_line)
@@ -1254,10 +1257,19 @@ def _retexture(bsdf: dict, texture: Callable[[float], dict]) -> None:
                 _retexture(value, texture)
 
 
-def _texture_factory(texture: _Texture, images: dict) -> Callable[[float], dict] | None:
+def _texture_factory(texture: _Texture, images: dict,
+                     portable: bool = False) -> Callable[[float], dict] | None:
     """``scale -> Mitsuba texture dict`` for textured materials; None for a
-    constant colour."""
+    constant colour (and for wood with ``portable``: Mitsuba has none)."""
     mapping = texture.mapping
+    if mapping == "wood":
+        if portable:
+            return None
+
+        def wood(scale: float) -> dict:
+            return {"type": "tachyon_wood", "center": list(texture.center),
+                    "scale": list(texture.scale), "weight": float(scale)}
+        return wood
     if mapping == "checker":
         def checker(scale: float) -> dict:
             # color0 where both uv halves agree, i.e. Tachyon's even cells
@@ -1582,7 +1594,7 @@ def _scene_dict(parser: _Parser, materials: list, bounds, size: float,
     for m, (texture, mesh, spheres, uv_spheres) in enumerate(materials):
         if mesh is None and len(spheres) == 0:
             continue
-        factory = _texture_factory(texture, parser.images)
+        factory = _texture_factory(texture, parser.images, portable)
         phong = (texture.phong, texture.phong_size, texture.phong_type)
         bsdf = load(material_to_bsdf(texture.color, texture.diffuse, texture.specular,
                                      texture.opacity, factory, phong, texture.ambient, portable))
@@ -1611,11 +1623,10 @@ def _scene_dict(parser: _Parser, materials: list, bounds, size: float,
 # Entry points
 # --------------------------------------------------------------------------
 
-def read_tachyon(path: str | os.PathLike, *, segments: int = SEGMENTS,
-                 portable: bool = False) -> dict:
+def read_tachyon(path: str | os.PathLike, **options) -> dict:
     """The Mitsuba scene dict of a Tachyon file (see
     :func:`read_tachyon_with_info`)."""
-    return read_tachyon_with_info(path, segments=segments, portable=portable)[0]
+    return read_tachyon_with_info(path, **options)[0]
 
 
 def read_tachyon_with_info(path: str | os.PathLike, *, segments: int = SEGMENTS,
