@@ -150,3 +150,11 @@ def test_shadows_of_transparent_classic_surfaces_are_filtered(shadows):
     path = timebound.render(_floor_under_a_sheet(0.4), spp=4, shadows=shadows,
                             max_depth=2, reconstruct="none").image
     assert np.all(path == 0)
+
+
+def test_the_analysis_names_the_classic_terms_whitted_draws():
+    assert timebound.analyze(_floor_under_a_sheet(0.4)).classic_terms == ["straight-through"]
+    assert timebound.analyze(_floor_under_a_sheet(0.0)).classic_terms == []
+    glowing = front_view(glowing={"type": "rectangle",
+                                  "bsdf": {"type": "classic", "ambient": 0.2}})
+    assert timebound.analyze(glowing).classic_terms == ["ambient"]

@@ -30,6 +30,9 @@ class SceneNeeds:
     shapes: int
     lights: int
     lobes: list = field(default_factory=list)      # delta-reflection, delta-transmission, smooth, null
+    #: Terms of classic BSDFs that only ``style="whitted"`` draws: "ambient",
+    #: "straight-through" (transmission that filters whitted shadows).
+    classic_terms: list = field(default_factory=list)
     emitters: dict = field(default_factory=dict)   # kind -> count
     emitters_hittable: bool = False
     environment: bool = False
@@ -67,11 +70,17 @@ def _has(flags, flag) -> bool:
 
 
 def analyze(scene: mi.Scene) -> SceneNeeds:
-    lobes = set()
+    from .classic import ClassicBSDF
+    lobes, classic_terms = set(), set()
     for shape in scene.shapes():
         bsdf = shape.bsdf()
         if bsdf is None:
             continue
+        if isinstance(bsdf, ClassicBSDF):
+            if bsdf.has_ambient:
+                classic_terms.add("ambient")
+            if bsdf.straight_through:
+                classic_terms.add("straight-through")
         flags = bsdf.flags()
         if _has(flags, mi.BSDFFlags.DeltaReflection):
             lobes.add("delta-reflection")
@@ -99,7 +108,8 @@ def analyze(scene: mi.Scene) -> SceneNeeds:
         hittable |= kind in ("area", "environment", "other")
     box = scene.bbox()
     return SceneNeeds(shapes=len(scene.shapes()), lights=len(scene.emitters()),
-                      lobes=sorted(lobes), emitters=emitters, emitters_hittable=hittable,
+                      lobes=sorted(lobes), classic_terms=sorted(classic_terms),
+                      emitters=emitters, emitters_hittable=hittable,
                       environment=scene.environment() is not None,
                       bbox_min=tuple(float(v) for v in box.min),
                       bbox_max=tuple(float(v) for v in box.max))

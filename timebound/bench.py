@@ -540,7 +540,6 @@ def load(rounds: int, reps: int, progress=print) -> str:
     and the BVH), separately; medians over repeated loads in one process."""
     import warnings
 
-    import timebound  # noqa: F401  (variant, classic BSDF)
     from timebound.scenes import load_scene, to_dict_with_info
 
     shared = ROOT.parent / "shared" / "scenes"

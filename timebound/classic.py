@@ -411,7 +411,8 @@ def ambient(bsdf: mi.BSDFPtr, si: mi.SurfaceInteraction3f, active) -> mi.Color3f
 def straight_transmittance(bsdf: mi.BSDFPtr, si: mi.SurfaceInteraction3f,
                            active) -> mi.Color3f:
     """What a classic BSDF that transmits straight through (``ior = 1``) lets
-    a shadow ray pass; zero for every other BSDF (it blocks)."""
+    a shadow ray pass; zero for every other BSDF (it blocks). Whether a
+    scene has any: ``timebound.analyze(scene).classic_terms``."""
     def term(self, si, active):
         if isinstance(self, ClassicBSDF) and self.straight_through:
             return self.textures["transmission"].eval(si, active)
@@ -419,23 +420,9 @@ def straight_transmittance(bsdf: mi.BSDFPtr, si: mi.SurfaceInteraction3f,
     return dr.dispatch(bsdf, term, si, active)
 
 
-def has_straight_transmission(scene: mi.Scene) -> bool:
-    """Whether any shape has a classic BSDF that transmits straight through
-    (only then do whitted shadow rays look for one)."""
-    return any(isinstance(shape.bsdf(), ClassicBSDF) and shape.bsdf().straight_through
-               for shape in scene.shapes())
-
-
-def has_ambient(scene: mi.Scene) -> bool:
-    """Whether any shape of the scene has a classic BSDF with an ambient
-    term (only then does ``style="whitted"`` look it up)."""
-    return any(isinstance(shape.bsdf(), ClassicBSDF) and shape.bsdf().has_ambient
-               for shape in scene.shapes())
-
-
 def register() -> None:
-    """Register ``classic`` and ``classic_light`` with Mitsuba for the
-    current variant."""
+    """Register ``classic``, ``classic_light`` and ``tachyon_wood`` with
+    Mitsuba for the current variant."""
     mi.register_bsdf("classic", lambda props: ClassicBSDF(props))
     mi.register_emitter("classic_light", lambda props: ClassicLight(props))
     mi.register_texture("tachyon_wood", lambda props: TachyonWood(props))

@@ -24,7 +24,7 @@ from .analysis import analyze
 from .film import coverage
 from .planner import Planner, costs_of
 from .planner import cost as planner_cost
-from . import classic, reconstruct
+from . import reconstruct
 from .integrators.features import PixelStats
 from .integrators.records import Records, record_type
 from .integrators.wave import (CameraSetup, WaveSettings, run_wave, spawn_camera_records,
@@ -128,18 +128,19 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
     policy = resolve_policy(options.policy)
     policy.prepare(width, height, spp, options.seed)
     camera = CameraSetup(sensor, options.seed)
-    switches = analyze(scene).switches() if options.specialize else []
+    whitted = options.style == "whitted"
+    needs = analyze(scene) if options.specialize or whitted else None
+    switches = needs.switches() if options.specialize else []
     settings = WaveSettings(max_depth=options.max_depth, rr_depth=options.rr_depth,
                             hide_emitters=options.hide_emitters,
                             deferred=options.shadows == "deferred",
                             hit_emitters="no-emitter-hits" not in switches,
                             sample_emitters="no-light-sampling" not in switches,
-                            whitted=options.style == "whitted",
-                            ambient=options.style == "whitted" and classic.has_ambient(scene),
+                            whitted=whitted,
+                            ambient=whitted and "ambient" in needs.classic_terms,
                             background=options.background,
                             split_delta=options.split_delta,
-                            filtered_shadows=(options.style == "whitted"
-                                              and classic.has_straight_transmission(scene)))
+                            filtered_shadows=whitted and "straight-through" in needs.classic_terms)
     capacity = options.pool_capacity
     largest_wave = min(options.wave_size or capacity, capacity)
     pool = Pool.acquire(capacity, record_type(options.split_delta))
@@ -301,7 +302,7 @@ def develop(film: mi.Film, block: mi.ImageBlock, pool: Pool):
     live_slots = dr.compress(pool.records.alive) if pool.n_alive else None
     if live_slots is not None and dr.width(live_slots):
         live = film.create_block()
-        splat_paths(live, dr.gather(type(pool.records), pool.records, live_slots))
+        splat_paths(live, dr.gather(pool.record, pool.records, live_slots))
         film.put_block(live)
     tensor = np.array(film.develop(), dtype=np.float32)
     weights = np.array(film.bitmap(raw=True), copy=False)[..., -1]

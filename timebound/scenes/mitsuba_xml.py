@@ -16,6 +16,7 @@ BSDF, which needs ``import timebound`` before ``mi.load_file``.
 from __future__ import annotations
 
 import os
+import shutil
 import tempfile
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
@@ -196,13 +197,8 @@ def convert(source: str | os.PathLike, out: str | os.PathLike, *, portable: bool
             if (staging / folder).exists():
                 final = directory / folder
                 if final.exists():
-                    _remove_tree(final)
+                    shutil.rmtree(final)
                 os.replace(staging / folder, final)
         os.replace(staging / out.name, out)
     return out
 
-
-def _remove_tree(path: Path) -> None:
-    for child in path.iterdir():
-        child.unlink()
-    path.rmdir()
