@@ -2,9 +2,10 @@
 
 A slot holds one path (the ray it traces next and the state Mitsuba's ``path``
 integrator keeps between bounces) and at most one pending shadow ray, the one
-cast from that path's latest vertex. The shadow ray carries the contribution
-it may have to take back (deferred mode), so it is traced together with the
-next bounce of its path (or at once when the path ends there).
+cast from that path's latest vertex. The shadow ray carries the light it
+brings if unoccluded (deferred mode), kept apart from the path's radiance
+until the ray is traced together with the next bounce of its path (or at
+once when the path ends there, or when the render settles at its deadline).
 """
 
 from __future__ import annotations

@@ -10,11 +10,12 @@ Three stages, each a kernel over the lanes that need it (as in a wavefront
 path tracer's stage queues): camera records are born over the lanes that
 start a path, the bounce runs over every live lane, and finished paths are
 splatted over the lanes that ended. The bounce, per lane, in order:
-  1. a pending shadow ray (deferred mode) is tested; if blocked, the light it
-     added is taken back from the path's radiance;
+  1. a pending shadow ray (deferred mode) is tested; the light it carries,
+     counted as if unoccluded until now, joins the path's radiance by the
+     share that arrives (none where it is blocked);
   2. the path's ray is intersected; emitted light is added with Mitsuba's MIS
-     weight; an emitter is sampled, its unoccluded contribution ``c`` added
-     and a shadow ray queued (deferred) or tested at once (immediate);
+     weight; an emitter is sampled and a shadow ray carrying its unoccluded
+     contribution ``c`` queued (deferred) or tested at once (immediate);
   3. the BSDF is sampled and Russian roulette applied as in ``path``;
   4. a path that ends here tests its last shadow ray now; its radiance is
      splatted with sample weight one and its slot becomes free (with
@@ -66,6 +67,10 @@ class WaveSettings:
     #: Shadow rays pass through straight-through classic surfaces, dimmed by
     #: their transmittance (Tachyon's filtered shadows; whitted style).
     filtered_shadows: bool = False
+    #: Deferred light joins the radiance at once and is subtracted when its
+    #: shadow ray is blocked, instead of waiting apart (:func:`settle_shadow`);
+    #: only for the accumulation study, which measures what it loses.
+    take_back: bool = False
 
 
 def mis_weight(pdf_a, pdf_b):
@@ -164,23 +169,18 @@ def run_wave(scene: mi.Scene, rec: Records, settings: WaveSettings, stats=None):
     path ended (its radiance is then final, to be splatted). ``stats`` (a
     PixelStats), when given, receives the features of camera rays' hits."""
     max_depth = max_depth_u32(settings.max_depth)
-    o, d, beta, L, eta, depth = rec.o, rec.d, mi.Color3f(rec.beta), mi.Color3f(rec.L), rec.eta, rec.depth
+    o, d, beta, eta, depth = rec.o, rec.d, mi.Color3f(rec.beta), rec.eta, rec.depth
+    L = type(rec.L)(rec.L)  # Color3f; Color3d in the accumulation study
     pos, rank, prev_p, prev_pdf, prev_delta = rec.pos, rec.rank, rec.prev_p, rec.prev_pdf, rec.prev_delta
     valid = mi.Bool(rec.valid)
     rng = mi.PCG32()
     rng.state, rng.inc = rec.rng_state, rec.rng_inc
     alive = rec.alive
     pending = rec.s_pending
-    s_c = rec.s_c
 
     # ---- 1. Deferred shadow ray of the previous vertex --------------------
     if settings.deferred and settings.sample_emitters:
-        s_ray = mi.Ray3f(rec.s_o, rec.s_d, rec.s_tmax, 0.0, mi.Color0f())
-        if settings.filtered_shadows:
-            L[pending] = L - s_c * (1.0 - filtered_visibility(scene, s_ray, pending))
-        else:
-            blocked = scene.ray_test(s_ray, pending)
-            L[blocked] = L - s_c
+        L = settle_shadow(scene, rec, L, settings)
     shadows = mi.UInt32(pending)
 
     # ---- 2. Intersect, emission ------------------------------------------
@@ -278,12 +278,16 @@ def run_wave(scene: mi.Scene, rec: Records, settings: WaveSettings, stats=None):
     # ---- 2b/4. Shadow ray now or later ------------------------------------
     if settings.sample_emitters:
         test_now = active_em & (~continues if settings.deferred else mi.Bool(True))
+        # The light that joins L now: what a shadow ray tested now lets
+        # through; a pending one's light waits in ``s_c`` (or, with
+        # ``take_back``, joins at once and is subtracted if blocked).
+        joins = active_em if settings.take_back else test_now
         if settings.filtered_shadows:
             seen = dr.select(test_now, filtered_visibility(scene, shadow_ray, test_now), 1.0)
-            L[active_em] = dr.fma(c, seen, L)
+            L[joins] = dr.fma(c, seen, L)
         else:
             occluded = scene.ray_test(shadow_ray, test_now)
-            L[active_em & ~occluded] = L + c
+            L[joins & ~occluded] = L + c
         shadows += mi.UInt32(test_now)
         new_pending = active_em & ~test_now
     else:
@@ -386,14 +390,25 @@ def run_shadow_wave(scene: mi.Scene, rec: Records, settings: WaveSettings):
     light of those that are blocked. Used to settle deferred shadows when no
     further bounce will come (the deadline), at a fraction of a wave's cost.
     Returns (L, s_pending) for the lanes."""
+    return settle_shadow(scene, rec, rec.L, settings), dr.zeros(mi.Bool, dr.width(rec.s_pending))
+
+
+def settle_shadow(scene: mi.Scene, rec: Records, L, settings: WaveSettings):
+    """``L`` once each lane's pending shadow ray is traced: its light
+    (``s_c``, counted as if unoccluded until now) joins ``L`` by the share
+    that arrives. Kept apart until then, rather than added at once and
+    subtracted where blocked: beside a light 1e9 times brighter, that
+    subtraction rounds away the low bits of ``L`` (the accumulation study in
+    BENCHMARKS.md). ``take_back`` is that scheme, kept for the study."""
+    pending = rec.s_pending
     s_ray = mi.Ray3f(rec.s_o, rec.s_d, rec.s_tmax, 0.0, mi.Color0f())
     if settings.filtered_shadows:
-        seen = filtered_visibility(scene, s_ray, rec.s_pending)
-        L = dr.select(rec.s_pending, rec.L - rec.s_c * (1.0 - seen), rec.L)
+        seen = filtered_visibility(scene, s_ray, pending)
     else:
-        blocked = scene.ray_test(s_ray, rec.s_pending)
-        L = dr.select(blocked, rec.L - rec.s_c, rec.L)
-    return L, dr.zeros(mi.Bool, dr.width(rec.s_pending))
+        seen = dr.select(scene.ray_test(s_ray, pending), 0.0, 1.0)
+    if settings.take_back:
+        return dr.select(pending, L - rec.s_c * (1.0 - seen), L)
+    return dr.select(pending, dr.fma(rec.s_c, seen, L), L)
 
 
 #: Transparent surfaces a filtered shadow ray passes at most; a ray that

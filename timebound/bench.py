@@ -20,6 +20,9 @@ Studies:
   1M records (the ``weight`` policy), against the wave it feeds.
 * ``load``: reading the SPD's and Tachyon's scene files, reader and scene
   build apart.
+* ``accumulation``: float32 against float64 radiance, and deferred light
+  subtracted when blocked against kept apart, on a path whose shadow rays
+  towards a light up to 1e12 times brighter are all blocked.
 * ``deadline``: renders under budgets from 20 ms to 2 s with warm kernels, on
   an idle machine and with a second process busy on one core: overshoot and
   the share of the budget used.
@@ -39,6 +42,8 @@ import time
 from pathlib import Path
 
 import numpy as np
+
+from . import accumulation
 
 ROOT = Path(__file__).resolve().parents[1]
 BENCHMARKS_MD = ROOT / "BENCHMARKS.md"
@@ -585,7 +590,7 @@ def write_section(name: str, body: str, command: str) -> None:
 
 
 STUDIES = {"equal-spp": equal_spp, "profile": profile, "specialize": specialize,
-           "selection": selection, "load": load,
+           "selection": selection, "load": load, "accumulation": accumulation.study,
            "deadline": deadline, "error": error}
 
 
@@ -605,6 +610,7 @@ STEPS = {"equal-spp": lambda rounds: rounds * len(EQUAL_SPP_METHODS),
          "specialize": lambda rounds: rounds * 2 * len(SPECIALIZE_CASES),
          "selection": lambda rounds: 1,
          "load": lambda rounds: len(LOAD_FILES),
+         "accumulation": lambda rounds: len(accumulation.RATIOS),
          "deadline": lambda rounds: rounds * 2 * len(DEADLINE_SCENES),
          "error": lambda rounds: len(ERROR_METHODS)}
 #: ``--full``: the real study (rounds, reps); the defaults take minutes.

@@ -1,10 +1,11 @@
 """Scenes built to break things, rendered to completion at a small size.
 
 Invariants checked on each, in both shadow modes: no NaN or Inf; no pixel
-below zero by more than a relative 1e-6 once all work is done (deferred
-light taken back must cancel); deferred and immediate agree to float
-precision (same seed, same random numbers). On the scenes of sidedness and
-grazing angles, the converged image also agrees with Mitsuba's ``path``.
+below zero by more than a relative 1e-6 once all work is done; deferred and
+immediate agree to float precision in every pixel (same seed, same random
+numbers), however bright the light whose shadow rays were deferred. On the
+scenes of sidedness and grazing angles, the converged image also agrees
+with Mitsuba's ``path``.
 """
 
 import numpy as np
@@ -12,6 +13,7 @@ import pytest
 
 import mitsuba as mi
 import timebound
+from timebound.accumulation import radiance_per_sample, room_beside_a_sun
 
 T = mi.ScalarTransform4f
 
@@ -157,6 +159,7 @@ CASES = {
     "grazing light and view": (grazing, -1),
     "one-sided, two-sided and flipped polygons, classic glass": (sidedness, 32),
     "camera 1e-4 above a surface": (camera_on_a_surface, -1),
+    "a room beside a sun 1e12 times its lamp": (lambda: room_beside_a_sun(1e12, res=16), -1),
 }
 
 
@@ -175,8 +178,23 @@ def test_invariants(case, policy):
         scale = max(float(np.abs(image).max()), 1e-30)
         assert image.min() >= -1e-6 * scale, (case, shadows, float(image.min()))
         images[shadows] = image
-    scale = max(float(np.abs(images["immediate"]).max()), 1e-30)
-    assert np.abs(images["deferred"] - images["immediate"]).max() <= 1e-5 * scale, case
+    # Per pixel: a dim pixel beside a bright one must keep its own digits.
+    deferred, immediate = images["deferred"], images["immediate"]
+    assert (np.abs(deferred - immediate) <= 1e-5 * np.abs(immediate)).all(), case
+
+
+def test_deferred_light_is_not_lost_beside_a_far_brighter_one():
+    """Every shadow ray towards a sun 1e12 times the lamp is blocked: the
+    renderer's deferred radiance equals float64's to float32 rounding, while
+    adding the sun's light at once and subtracting it loses a third of the
+    image (so the comparison can tell)."""
+    scene = mi.load_dict(room_beside_a_sun(1e12, res=16))
+    exact, _ = radiance_per_sample(scene, take_back=False, float64=True)
+    ours, _ = radiance_per_sample(scene, take_back=False, float64=False)
+    subtracted, _ = radiance_per_sample(scene, take_back=True, float64=False)
+    assert exact.max() > 0
+    assert np.abs(ours - exact).max() <= 1e-6 * exact.max()
+    assert subtracted.mean() < 0.9 * exact.mean()
 
 
 @pytest.mark.parametrize("case", ["grazing light and view",
