@@ -23,6 +23,8 @@ Studies:
 * ``accumulation``: float32 against float64 radiance, and deferred light
   subtracted when blocked against kept apart, on a path whose shadow rays
   towards a light up to 1e12 times brighter are all blocked.
+* ``stress``: the stress suite's scenes rendered to completion: what the
+  kernels' guards dropped, negative pixels, deferred against immediate.
 * ``deadline``: renders under budgets from 20 ms to 2 s with warm kernels, on
   an idle machine and with a second process busy on one core: overshoot and
   the share of the budget used.
@@ -43,7 +45,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import accumulation
+from . import accumulation, stress
 
 ROOT = Path(__file__).resolve().parents[1]
 BENCHMARKS_MD = ROOT / "BENCHMARKS.md"
@@ -591,6 +593,7 @@ def write_section(name: str, body: str, command: str) -> None:
 
 STUDIES = {"equal-spp": equal_spp, "profile": profile, "specialize": specialize,
            "selection": selection, "load": load, "accumulation": accumulation.study,
+           "stress": stress.study,
            "deadline": deadline, "error": error}
 
 
@@ -611,6 +614,7 @@ STEPS = {"equal-spp": lambda rounds: rounds * len(EQUAL_SPP_METHODS),
          "selection": lambda rounds: 1,
          "load": lambda rounds: len(LOAD_FILES),
          "accumulation": lambda rounds: len(accumulation.RATIOS),
+         "stress": lambda rounds: len(stress.CASES),
          "deadline": lambda rounds: rounds * 2 * len(DEADLINE_SCENES),
          "error": lambda rounds: len(ERROR_METHODS)}
 #: ``--full``: the real study (rounds, reps); the defaults take minutes.
