@@ -185,7 +185,9 @@ def run_wave(scene: mi.Scene, rec: Records, settings: WaveSettings, stats=None):
 
     # ---- 2. Intersect, emission ------------------------------------------
     ray = mi.Ray3f(o, d)
-    si = scene.ray_intersect(ray, mi.RayFlags.All, False, alive)
+    # Camera rays as coherent as in Mitsuba's ``path``: the hint changes how
+    # Embree breaks ties between coplanar surfaces, so ``path`` sees the same.
+    si = scene.ray_intersect(ray, mi.RayFlags.All, depth == 0, alive)
     if settings.hide_emitters:
         # Camera rays pass through area emitters (Mitsuba's skip_area_emitters).
         skip = alive & (depth == 0) & si.is_valid() & (si.emitter(scene) != None)  # noqa: E711

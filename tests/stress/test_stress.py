@@ -51,15 +51,16 @@ def test_deferred_light_is_not_lost_beside_a_far_brighter_one():
     assert subtracted.mean() < 0.9 * exact.mean()
 
 
-@pytest.mark.parametrize("case", ["grazing light and view",
-                                  "one-sided, two-sided and flipped polygons, classic glass",
-                                  "camera 1e-4 above a surface"])
-def test_converges_to_path(case):
+@pytest.mark.parametrize("policy", ["weight", "paths"])
+@pytest.mark.parametrize("case", [c for c in CASES if c != "NaN in a reflectance texture"])
+def test_converges_to_path(case, policy):
+    """Each case against Mitsuba's ``path`` (not the NaN texture: ``path``
+    lets the NaN into its pixels, which the guards keep out of ours)."""
     from conftest import compare_means, per_seed_means
     make, max_depth = CASES[case]
     scene = mi.load_dict(make())
     path = mi.load_dict({"type": "path", "max_depth": max_depth})
-    ours = per_seed_means(lambda s: timebound.render(scene, spp=16, seed=s,
+    ours = per_seed_means(lambda s: timebound.render(scene, spp=16, seed=s, policy=policy,
                                                      max_depth=max_depth).image, range(8))
     theirs = per_seed_means(lambda s: mi.render(scene, integrator=path, spp=16, seed=100 + s),
                             range(8))
