@@ -74,6 +74,19 @@ class PixelStats:
         for k, value in enumerate((L.x, L.y, L.z, y * y, mi.Float(1.0))):
             dr.scatter_add(self.moments, value, base + k, active)
 
+    def relative_error(self, pos: mi.Point2f) -> mi.Float:
+        """The estimated relative standard error of the mean luminance of the
+        pixel ``pos`` falls in (the square root of its relMSE, as
+        :func:`timebound.metrics.relmse` measures it), at most one; one where
+        fewer than two samples ended there (nothing is known yet)."""
+        base = self.pixel(pos) * MOMENT_CHANNELS
+        r, g, b, y2, n = (dr.gather(mi.Float, self.moments, base + k)
+                          for k in range(MOMENT_CHANNELS))
+        y = mi.luminance(mi.Color3f(r, g, b)) / n
+        variance_of_mean = dr.maximum(y2 / n - y * y, 0.0) / (n - 1.0)
+        error = dr.sqrt(variance_of_mean / (y * y + 0.01))
+        return dr.select(n > 1.0, dr.minimum(error, 1.0), 1.0)
+
     def arrays(self) -> "PixelArrays":
         """The per-pixel averages as numpy arrays."""
         shape = (self.height, self.width)

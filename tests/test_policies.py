@@ -5,9 +5,11 @@ import pytest
 
 import mitsuba as mi
 
-from timebound.policies import (BUILTIN_POLICIES, Policy, RandomPolicy, ScanlinePolicy,
-                                WeightPolicy, ZOrderPolicy, resolve_policy, scrambled_zorder)
+from timebound.policies import (BUILTIN_POLICIES, AdaptivePolicy, DeadlinePolicy, ObjectPolicy,
+                                Policy, RandomPolicy, ScanlinePolicy, WeightPolicy, ZOrderPolicy,
+                                resolve_policy, scrambled_zorder)
 from timebound.integrators import Records
+from timebound.integrators.features import PixelStats
 from timebound.pool import Pool
 from timebound import scheduler
 
@@ -72,6 +74,55 @@ def test_weight_selects_the_heaviest_records_first():
     assert sorted(slots[:n_existing]) == [1, 6] and list(slots[n_existing:]) == [3, 5]
 
 
+class GivenKeys(Policy):
+    """Keys set by the test: one per slot, and one per unborn camera sample."""
+
+    def __init__(self, live, camera, first_rank):
+        self.live, self.camera, self.first_rank = live, camera, first_rank
+
+    def priority(self, records):
+        return mi.Float(self.live)
+
+    def camera_priority(self, rank):
+        return self.camera[rank - self.first_rank]
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_selection_takes_the_top_keys_as_a_full_sort_would(seed):
+    """Against a brute-force sort of every key: exactly ``lanes`` slots, live
+    ones in slot order, then the first free slots for the camera samples of
+    the next ranks, and the keys taken are the ``lanes`` largest (ties,
+    drawn often here, broken in any way)."""
+    rng = np.random.default_rng(seed)
+    capacity = int(rng.integers(2, 3000))
+    alive = rng.random(capacity) < rng.uniform(0.1, 1.0)
+    # Few distinct values (ties between live records and camera samples),
+    # negative and positive ones, or all keys equal.
+    values = (rng.integers(-3, 4, capacity) / 4.0 if seed % 3 else
+              rng.normal(size=capacity) if seed % 4 else np.zeros(capacity))
+    live_keys = values.astype(np.float32)
+    n_camera = int(rng.integers(0, capacity - alive.sum() + 1))
+    camera = np.sort(rng.integers(-3, 4, n_camera) / 4.0)[::-1].astype(np.float32)
+    candidates = int(alive.sum()) + n_camera
+    if candidates < 2:
+        alive[:2], n_camera, camera = True, 0, camera[:0]
+        candidates = int(alive.sum())
+    lanes = int(rng.integers(1, candidates))
+    pool = Pool(capacity)
+    rec = Records.empty(capacity)
+    rec.alive = mi.Bool(alive)
+    pool.records, pool.n_alive = rec, int(alive.sum())
+    slots, n_live = scheduler._select(pool, GivenKeys(live_keys, camera, 100), lanes,
+                                      n_camera, next_rank=100)
+    assert len(slots) == lanes
+    live_slots, free_slots = slots[:n_live], slots[n_live:]
+    assert alive[live_slots].all() and (np.diff(live_slots) > 0).all()
+    assert list(free_slots) == list(np.flatnonzero(~alive)[:lanes - n_live])
+    taken = np.sort(np.concatenate([live_keys[live_slots], camera[:lanes - n_live]]))
+    every = np.sort(np.concatenate([live_keys[alive], camera]))
+    np.testing.assert_array_equal(taken, every[len(every) - lanes:])
+
+
 def test_scanline_prefers_the_oldest_samples():
     policy = ScanlinePolicy()
     policy.prepare(4, 4, 4, seed=0)
@@ -84,8 +135,111 @@ def test_scanline_prefers_the_oldest_samples():
     assert n_existing == 2 and sorted(slots) == [1, 3]
 
 
+def pool_of(beta, **fields):
+    """A pool whose records are all alive, with these throughputs (grey)
+    and fields."""
+    n = len(beta)
+    pool = Pool(n)
+    rec = Records.empty(n)
+    rec.alive = mi.Bool(np.ones(n, bool))
+    rec.beta = mi.Color3f(mi.Float(np.asarray(beta, np.float32)))
+    for name, value in fields.items():
+        setattr(rec, name, value)
+    pool.records, pool.n_alive = rec, n
+    return pool
+
+
+def test_adaptive_puts_the_paths_of_noisy_pixels_first():
+    # Pixel 0: samples 0, 2, 0, 2 (noisy); pixel 1: 1, 1, 1, 1 (settled);
+    # pixel 2: one sample (error unknown, taken as the largest).
+    stats = PixelStats(3, 1, (0, 0))
+    values = [0.0, 2.0, 0.0, 2.0, 1.0, 1.0, 1.0, 1.0, 1.0]
+    pixels = [0, 0, 0, 0, 1, 1, 1, 1, 2]
+    stats.add_samples(mi.Point2f(mi.Float(np.add(pixels, 0.5)), 0.5),
+                      mi.Color3f(mi.Float(values)), True)
+    policy = AdaptivePolicy()
+    policy.prepare(3, 1, 4, seed=0)
+    policy.stats = stats
+    # Equal weights in pixels 0 and 1, half in pixel 2, a quarter in pixel 0:
+    # by weight 0, 1, 2, 3; by weight x error (0.57, 0, 0.5, 0.14) 0, 2, 3, 1.
+    pool = pool_of([1.0, 1.0, 0.5, 0.25],
+                   pos=mi.Point2f(mi.Float([0.5, 1.5, 2.5, 0.5]), 0.5))
+    for lanes, expected in ((1, [0]), (2, [0, 2]), (3, [0, 2, 3])):
+        slots, _ = scheduler._select(pool, policy, lanes, n_camera=0, next_rank=0)
+        assert list(slots) == expected
+    weight = WeightPolicy()
+    weight.prepare(3, 1, 4, seed=0)
+    slots, _ = scheduler._select(pool, weight, 2, n_camera=0, next_rank=0)
+    assert list(slots) == [0, 1]
+
+
+def test_adaptive_renders_keep_pixel_statistics():
+    import timebound
+    from conftest import shipped
+
+    result = timebound.render(shipped("cornell-box.xml", res=8), spp=4, policy="adaptive",
+                              wave_size=50, reconstruct="none")
+    assert result.report.completed
+    assert (result.features.samples == 4).all()
+
+
+def test_deadline_gives_each_camera_sample_an_equal_share_of_the_budget():
+    policy = DeadlinePolicy()
+    policy.prepare(10, 10, 4, seed=0)
+    # 400 samples planned at 1 us a bounce: 1 ms lets each take 2.5 bounces.
+    for budget, bounces in ((1e-3, 2), (0.1, 250), (0.0, 1), (None, None), (1e9, None)):
+        policy.set_budget(budget, 1e-6)
+        assert policy.bounces == bounces, budget
+    policy.set_budget(1e-3, 1e-6)
+    rec = Records.empty(4)
+    rec.depth = mi.UInt32([0, 1, 2, 3])
+    assert list(policy.cut(rec).numpy()) == [False, False, True, True]
+    policy.set_budget(None, 1e-6)
+    assert policy.cut(rec) is None
+
+
+@pytest.mark.parametrize("shadows", ["deferred", "immediate"])
+def test_a_path_cut_after_k_bounces_is_one_of_max_depth_k_plus_1(shadows):
+    """Under point lights (no light found by a bounce), a path cut before
+    its bounce k has gathered what Mitsuba's ``max_depth`` k + 1 allows:
+    the cut keeps the light of every vertex traced, settled shadows included."""
+    import timebound
+    from conftest import shipped
+
+    class TwoBounces(DeadlinePolicy):
+        def set_budget(self, budget, seconds_per_bounce):
+            self.bounces = 2
+
+    scene = shipped("two-spheres.xml", res_x=24, res_y=18)
+    cut = timebound.render(scene, spp=4, seed=9, policy=TwoBounces(), wave_size=300,
+                           shadows=shadows, reconstruct="none")
+    full = timebound.render(scene, spp=4, seed=9, policy="weight", shadows=shadows,
+                            reconstruct="none")
+    depth3 = timebound.render(scene, spp=4, seed=9, policy="weight", max_depth=3,
+                              shadows=shadows, reconstruct="none")
+    assert cut.report.completed and cut.report.paths_cut > 0
+    assert np.abs(cut.image - full.image).max() > 1e-3 * full.image.max()
+    np.testing.assert_allclose(cut.image, depth3.image, rtol=0, atol=1e-5 * full.image.max())
+
+
+def test_object_puts_records_after_mirrors_and_glass_first():
+    policy = ObjectPolicy(delta=4)
+    policy.prepare(4, 4, 4, seed=0)
+    pool = pool_of([0.9, 0.3, 0.5, 0.1], prev_delta=mi.Bool([False, True, False, True]))
+    # Keys 0.9, 1.2, 0.5, 0.4 (over spp); camera samples 4 (all delta).
+    slots, _ = scheduler._select(pool, policy, 2, n_camera=0, next_rank=0)
+    assert list(slots) == [0, 1]
+    slots, _ = scheduler._select(pool, policy, 1, n_camera=0, next_rank=0)
+    assert list(slots) == [1]
+    assert list(policy.camera_priority(np.arange(2))) == [1.0, 1.0]
+    for bad in (0, -1.0, float("nan"), float("inf"), "4", True):
+        with pytest.raises(ValueError, match="delta: expected a positive number"):
+            ObjectPolicy(delta=bad)
+
+
 def test_resolve_policy_accepts_names_classes_and_instances():
-    assert set(BUILTIN_POLICIES) >= {"weight", "scanline", "random", "zorder"}
+    assert set(BUILTIN_POLICIES) >= {"weight", "scanline", "random", "zorder", "adaptive",
+                                     "deadline", "object"}
     assert isinstance(resolve_policy("scanline"), ScanlinePolicy)
     assert isinstance(resolve_policy(RandomPolicy), RandomPolicy)
     mine = WeightPolicy()

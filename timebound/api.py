@@ -32,15 +32,15 @@ class Result:
     #: was traced, untraced pixels 0. The same as the image with
     #: ``reconstruct='none'``.
     raw: np.ndarray | None = None
-    #: The per-pixel sums a guided reconstruction recorded (read through
-    #: :attr:`features`, after the render's clock).
+    #: The per-pixel sums a guided reconstruction or the policy recorded
+    #: (read through :attr:`features`, after the render's clock).
     stats: object = None
 
     @property
     def features(self):
         """Per-pixel albedo, normal, distance and sample statistics of the
         camera rays (:class:`timebound.integrators.features.PixelArrays`),
-        where a guided reconstruction recorded them; else None."""
+        where a guided reconstruction or the policy recorded them; else None."""
         if self.stats is None:
             return None
         if not hasattr(self, "_features"):

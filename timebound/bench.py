@@ -421,8 +421,8 @@ def selection(rounds: int, reps: int, progress=print, capacity: int = 1 << 20) -
     full = [t for n, t in zip(waves.wave_sizes, waves.wave_times) if n == capacity]
     sel, wave = float(np.median(times)), float(np.median(full))
     return ("| what | median (ms) |\n|---|---|\n"
-            f"| select the top 512K of 1M live records (priority kernel, readback, "
-            f"numpy argpartition) | {sel * 1e3:.1f} |\n"
+            f"| select the top 512K of 1M live records (priority kernel to integer keys, "
+            f"readback, numpy partition for the threshold) | {sel * 1e3:.1f} |\n"
             f"| one in-place wave of 1M records on the Cornell box | {wave * 1e3:.1f} |\n"
             f"| selection / wave of the 512K records it selects (about half the wave) | "
             f"{sel / (wave / 2):.1%} |")

@@ -27,7 +27,8 @@ def _add_render_options(p: argparse.ArgumentParser) -> None:
                    help="most samples per pixel to plan (default: the scene's sampler)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--policy", default=None,
-                   help="paths (default), weight, scanline, random, zorder")
+                   help="paths (default), weight, scanline, random, zorder, object, deadline, "
+                        "adaptive")
     p.add_argument("--shadows", default=None, choices=["deferred", "immediate"])
     p.add_argument("--max-depth", type=int, default=None)
     p.add_argument("--reconstruct", default=None,

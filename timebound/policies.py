@@ -1,6 +1,6 @@
 """Policies: the order of work.
 
-A policy answers two questions, and nothing else:
+A policy answers two questions, and a third where it wants to:
 
 * which camera sample comes next: ``camera_sample(rank)`` maps the rank of a
   camera sample (0, 1, 2, ... in the order they are born) to a pixel and the
@@ -9,16 +9,20 @@ A policy answers two questions, and nothing else:
   ``priority(records)`` gives each pool record a key (higher goes first) and
   ``camera_priority(rank)`` the key of a camera sample not yet born. Camera
   keys must not increase with rank: the scheduler takes unborn camera
-  samples in rank order.
+  samples in rank order;
+* which paths end before their time: ``cut(records)``, after each wave
+  (none by default), told the budget and the time a bounce takes by
+  ``set_budget``.
 
-A policy knows the pool's fields (:class:`timebound.integrators.Records`) and
-nothing of kernels, time or the film. Write a new one by subclassing
-:class:`Policy` and overriding any of the three methods.
-"""
+A policy knows the pool's fields (:class:`timebound.integrators.Records`),
+and the per-pixel sample statistics where it sets ``needs_stats``, but
+nothing of kernels or the film. Write a new one by subclassing
+:class:`Policy` and overriding any of its methods."""
 
 from __future__ import annotations
 
 import functools
+import math
 
 import drjit as dr
 import mitsuba as mi
@@ -33,6 +37,10 @@ class Policy:
     #: True: each wave traces its camera samples to the end of their paths in
     #: one kernel, and ``priority`` is never asked (there is nothing to order).
     whole_paths = False
+    #: True: the render keeps per-pixel sample statistics
+    #: (:class:`timebound.integrators.features.PixelStats`) and sets
+    #: ``self.stats`` to them before the first wave.
+    needs_stats = False
 
     def prepare(self, width: int, height: int, spp: int, seed: int) -> None:
         """Called once per render before the first wave."""
@@ -61,6 +69,16 @@ class Policy:
 
     def priority(self, records) -> mi.Float:
         return dr.zeros(mi.Float, dr.width(records.alive))
+
+    def set_budget(self, budget: float | None, seconds_per_bounce: float) -> None:
+        """Called once per render before the first wave: the budget in
+        seconds (None: unlimited) and what the cost model predicts one
+        bounce of one record to take."""
+
+    def cut(self, records) -> mi.Bool | None:
+        """Which records end their paths now, before their next bounce,
+        with the light they gathered (None: none)."""
+        return None
 
     def __repr__(self):
         return f"{type(self).__name__}()"
@@ -196,6 +214,72 @@ class WeightPolicy(ZOrderPolicy):
         return dr.max(records.beta) / mi.Float(self._spp)
 
 
+class AdaptivePolicy(WeightPolicy):
+    """Weight times the estimated error of the record's pixel, the classic
+    idea of adaptive antialiasing: paths of pixels whose samples disagree
+    (edges, sharp shadow edges, noise) go before those of pixels that look
+    settled. The error is the relative standard error of the pixel's mean
+    (at most one, and one until two samples have ended there), so a camera
+    sample, whose pixel's error is not looked up, keys as in ``weight``.
+    It changes the order only: every planned sample is still traced."""
+
+    name = "adaptive"
+    needs_stats = True
+
+    def priority(self, records):
+        return super().priority(records) * self.stats.relative_error(records.pos)
+
+
+class ObjectPolicy(WeightPolicy):
+    """Priority from the object hit last: the weight, times ``delta`` where
+    that object turned the path by a delta lobe (a mirror, glass, a smooth
+    coat) or the path is still a camera ray. A sharp reflection shows an
+    error as plainly as the image itself, while diffuse bounces blur theirs,
+    so mirror and glass chains go first. The object is known by the lobe
+    its BSDF sampled: a record keeps no shape, so per-shape weights are not
+    possible."""
+
+    name = "object"
+
+    def __init__(self, delta: float = 4.0):
+        if (isinstance(delta, bool) or not isinstance(delta, (int, float))
+                or not (math.isfinite(delta) and delta > 0)):
+            raise ValueError(f"delta: expected a positive number (how much more a record "
+                             f"after a mirror or glass counts), got {delta!r}")
+        self.delta = float(delta)
+
+    def camera_priority(self, rank):
+        return super().camera_priority(rank) * np.float32(self.delta)
+
+    def priority(self, records):
+        return super().priority(records) * dr.select(records.prev_delta, self.delta, 1.0)
+
+    def __repr__(self):
+        return f"ObjectPolicy(delta={self.delta})"
+
+
+class DeadlinePolicy(WeightPolicy):
+    """Each camera sample gets an equal share of the budget and its path is
+    cut when the share runs out: it may take budget / (planned samples x
+    time per bounce) bounces, at least one (its camera ray), and then ends
+    with the light it gathered (its pending shadow ray traced first). Under
+    a tight budget, the light of long paths is given up for samples in more
+    pixels; without a budget nothing is cut. Order as in ``weight``."""
+
+    name = "deadline"
+
+    def set_budget(self, budget, seconds_per_bounce):
+        share = (math.inf if budget is None else
+                 budget / (self.pixel_count * self.spp * max(seconds_per_bounce, 1e-12)))
+        #: Bounces a camera sample may take (None: no limit).
+        self.bounces = None if share >= 1 << 31 else max(1, int(share))
+
+    def cut(self, records):
+        if self.bounces is None:
+            return None
+        return records.depth >= dr.opaque(mi.UInt32, self.bounces)
+
+
 class PathsPolicy(ZOrderPolicy):
     """Whole paths, pass after pass in the scrambled Z-order: each wave takes
     the next camera samples and traces them to the end in one kernel, as
@@ -209,7 +293,8 @@ class PathsPolicy(ZOrderPolicy):
 
 
 BUILTIN_POLICIES = {cls.name: cls for cls in
-                    (WeightPolicy, PathsPolicy, ScanlinePolicy, RandomPolicy, ZOrderPolicy)}
+                    (WeightPolicy, PathsPolicy, ScanlinePolicy, RandomPolicy, ZOrderPolicy,
+                     ObjectPolicy, DeadlinePolicy, AdaptivePolicy)}
 
 
 def resolve_policy(policy) -> Policy:

@@ -35,6 +35,8 @@ class Report:
     #: Paths the kernels' guards stopped, by reason (never silently hidden).
     dropped: dict = field(default_factory=lambda: {"non-finite throughput": 0,
                                                    "non-finite radiance": 0})
+    #: Paths the policy ended early (``deadline``: their share ran out).
+    paths_cut: int = 0
     paths_in_flight: int = 0
     shadows_pending: int = 0
     width: int = 0

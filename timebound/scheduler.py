@@ -73,7 +73,8 @@ class RenderOutput:
     timeline: list
     #: The developed film before reconstruction (H x W x C; untraced pixels 0).
     raw: np.ndarray | None = None
-    #: The PixelStats a guided reconstruction recorded (None otherwise).
+    #: The PixelStats recorded for a guided reconstruction or a policy that
+    #: reads them (None otherwise).
     features: object = None
 
 
@@ -153,20 +154,24 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
         return planner_cost(id(scene), kind)
     method, reason = reconstruct.plan(options.reconstruct, budget, width * height, costs)
     kernel = reconstruct.film_kernel(film.rfilter())
-    stats = (PixelStats(width, height, film.crop_offset()) if method in reconstruct.GUIDED
-             else None)
+    guided = method in reconstruct.GUIDED
+    needs_stats = getattr(policy, "needs_stats", False)
+    stats = PixelStats(width, height, film.crop_offset()) if guided or needs_stats else None
+    if needs_stats:
+        policy.stats = stats
     planner = Planner(id(scene), options.shadows, capacity, largest_wave, deadline,
                       whole_paths=getattr(policy, "whole_paths", False), pixels=width * height,
                       reconstruction=reconstruct.fallbacks(options.reconstruct, method),
                       features=stats is not None)
 
     stages = WaveStages(scene, camera, policy, block, settings, stats)
+    policy.set_budget(budget, planner.subset.per_lane)
 
     def finish_image(time_left):
         """Settle, develop, reconstruct: the image the render returns now."""
         settled, raw, weights = _settle_and_develop(scene, pool, stages)
         image, done = reconstruct.finish(options.reconstruct, method, reason, raw, weights,
-                                         stats, time_left, costs, kernel)
+                                         stats if guided else None, time_left, costs, kernel)
         return settled, raw, weights, image, done
 
     kernels = _KernelLog()
@@ -189,6 +194,11 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
             else:
                 slots, n_existing = _select(pool, policy, plan.lanes, plan.births, next_rank)
                 result = pool.advance_slots(stages, slots, n_existing, next_rank)
+            if kind != "paths":
+                cut, settled = _cut(scene, pool, stages)
+                result.finished += cut
+                result.shadow += settled
+                report.paths_cut += cut
             dr.eval(*stages.outputs())
             dr.sync_thread()
             seconds = time.perf_counter() - t0
@@ -262,24 +272,63 @@ def _record_wave(report: Report, result, seconds: float) -> None:
 def _select(pool: Pool, policy, lanes: int, n_camera: int, next_rank: int):
     """Slots for a wave of ``lanes`` lanes: live records first, then free
     slots for camera samples; by the policy's priority when not all fit.
-    Returns (slots, number of them holding live records)."""
+    Returns (slots, number of them holding live records).
+
+    Keys are compared as float32 and ranked without sorting: the threshold
+    is the ``lanes``-th largest key (a partial sort of integer keys, about
+    twice as fast as of floats), and the records above it are taken in slot
+    order. Ties at the threshold go to live records first (in slot order),
+    then to camera samples (in rank order)."""
     alive = pool.alive_mask()
     if lanes >= pool.n_alive + n_camera:
         return (np.concatenate([np.flatnonzero(alive), np.flatnonzero(~alive)[:n_camera]]),
                 pool.n_alive)
-    # One key per slot (free ones lowest), then the keys of unborn camera samples.
     rec = pool.records
-    keys = dr.select(rec.alive, mi.Float(policy.priority(rec)), -dr.inf).numpy()
+    live = dr.select(rec.alive, _integer_keys(mi.Float(policy.priority(rec))), 0).numpy()
+    keys = live
     if n_camera:
-        cam = np.asarray(policy.camera_priority(
-            np.arange(next_rank, next_rank + n_camera, dtype=np.int64)))
-        keys = np.concatenate([keys.astype(cam.dtype), cam])
-    top = np.argpartition(keys, len(keys) - lanes)[len(keys) - lanes:]
-    chosen = np.zeros(pool.capacity, bool)
-    chosen[top[top < pool.capacity]] = True  # slot order, for coherent gathers
-    live_slots = np.flatnonzero(chosen & alive)
+        camera = np.asarray(policy.camera_priority(
+            np.arange(next_rank, next_rank + n_camera, dtype=np.int64)), np.float32)
+        keys = np.concatenate([live, _integer_keys(mi.Float(camera)).numpy()])
+    threshold = np.partition(keys, len(keys) - lanes)[len(keys) - lanes]
+    chosen, ties = live > threshold, live == threshold
+    take = lanes - np.count_nonzero(chosen) - np.count_nonzero(keys[pool.capacity:] > threshold)
+    if take < np.count_nonzero(ties):
+        ties[np.flatnonzero(ties)[take]:] = False  # the first ``take`` ties
+    chosen |= ties
+    live_slots = np.flatnonzero(chosen)  # slot order, for coherent gathers
+    if len(live_slots) == lanes:
+        return live_slots, lanes
     free_slots = np.flatnonzero(~alive)[:lanes - len(live_slots)]
     return np.concatenate([live_slots, free_slots]), len(live_slots)
+
+
+def _integer_keys(key: mi.Float) -> mi.UInt32:
+    """Float keys as integers in the same order, all above 0 (the key of a
+    free slot): negative floats have their bits flipped, positive ones the
+    sign bit set."""
+    bits = dr.reinterpret_array(mi.UInt32, key)
+    return dr.maximum(dr.select(bits >> 31 == 1, ~bits, bits | 0x80000000), 1)
+
+
+def _cut(scene, pool: Pool, stages: WaveStages) -> tuple[int, int]:
+    """End the paths the policy cuts, with the light they gathered (their
+    pending shadow rays traced first, as at the deadline). Returns the
+    number of paths cut and of shadow rays traced."""
+    cut = stages.policy.cut(pool.records) if pool.n_alive else None
+    if cut is None:
+        return 0, 0
+    rec = pool.records
+    slots = np.flatnonzero((rec.alive & cut).numpy())
+    if len(slots) == 0:
+        return 0, 0
+    settled = pool.settle_shadows(scene, slots[rec.s_pending.numpy()[slots]], stages.settings)
+    index = mi.UInt32(slots.astype(np.uint32))
+    stages.splat(dr.gather(pool.record, rec, index))
+    dr.scatter(rec.alive, False, index)
+    dr.eval(*stages.outputs(), rec.alive)  # while the memory ``index`` maps is there
+    pool.n_alive -= len(slots)
+    return len(slots), settled
 
 
 def _settle_and_develop(scene, pool: Pool, stages: WaveStages):
