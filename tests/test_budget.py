@@ -76,13 +76,15 @@ def test_ctrl_c_returns_the_partial_image_with_holes_filled(scene):
     assert holes.any() and (floor[holes] > 0).all()
 
 
-def test_fill_keeps_traced_pixels_and_fills_holes():
+@pytest.mark.parametrize("shape", [(9, 13), (1, 9), (7, 1), (64, 48)])
+def test_fill_keeps_traced_pixels_and_fills_holes(shape):
     from timebound.film import pull_push
     rng = np.random.default_rng(0)
-    image = rng.random((9, 13, 3)).astype(np.float32)
-    weights = (rng.random((9, 13)) < 0.2).astype(np.float32)
+    image = rng.random(shape + (3,)).astype(np.float32)
+    weights = (rng.random(shape) < 0.2).astype(np.float32) * rng.random(shape).astype(np.float32)
     weights[0, 0] = 1
     filled = pull_push(image * (weights > 0)[..., None], weights)
+    assert filled.shape == image.shape and filled.dtype == np.float32
     assert np.array_equal(filled[weights > 0], (image * (weights > 0)[..., None])[weights > 0])
     assert np.all(filled[weights == 0] > 0)
     flat = pull_push(np.where(weights[..., None] > 0, 0.25, 0).astype(np.float32), weights)
