@@ -67,6 +67,9 @@ class WaveSettings:
     #: Shadow rays pass through straight-through classic surfaces, dimmed by
     #: their transmittance (Tachyon's filtered shadows; whitted style).
     filtered_shadows: bool = False
+    #: Whether a shadow ray can be blocked at all (analysis: ``no-occlusion``
+    #: turns it off, and with it every shadow ray).
+    occlusion: bool = True
     #: Deferred light joins the radiance at once and is subtracted when its
     #: shadow ray is blocked, instead of waiting apart (:func:`settle_shadow`);
     #: only for the accumulation study, which measures what it loses.
@@ -179,7 +182,7 @@ def run_wave(scene: mi.Scene, rec: Records, settings: WaveSettings, stats=None):
     pending = rec.s_pending
 
     # ---- 1. Deferred shadow ray of the previous vertex --------------------
-    if settings.deferred and settings.sample_emitters:
+    if settings.deferred and settings.sample_emitters and settings.occlusion:
         L = settle_shadow(scene, rec, L, settings)
     shadows = mi.UInt32(pending)
 
@@ -279,18 +282,22 @@ def run_wave(scene: mi.Scene, rec: Records, settings: WaveSettings, stats=None):
 
     # ---- 2b/4. Shadow ray now or later ------------------------------------
     if settings.sample_emitters:
-        test_now = active_em & (~continues if settings.deferred else mi.Bool(True))
+        defer = settings.deferred and settings.occlusion
+        test_now = active_em & (~continues if defer else mi.Bool(True))
         # The light that joins L now: what a shadow ray tested now lets
         # through; a pending one's light waits in ``s_c`` (or, with
         # ``take_back``, joins at once and is subtracted if blocked).
         joins = active_em if settings.take_back else test_now
-        if settings.filtered_shadows:
+        if not settings.occlusion:
+            L[active_em] = L + c       # nothing can block it: no ray traced
+        elif settings.filtered_shadows:
             seen = dr.select(test_now, filtered_visibility(scene, shadow_ray, test_now), 1.0)
             L[joins] = dr.fma(c, seen, L)
         else:
             occluded = scene.ray_test(shadow_ray, test_now)
             L[joins & ~occluded] = L + c
-        shadows += mi.UInt32(test_now)
+        if settings.occlusion:
+            shadows += mi.UInt32(test_now)
         new_pending = active_em & ~test_now
     else:
         # Nothing is ever pending: the shadow fields pass through untouched.

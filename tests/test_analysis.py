@@ -54,3 +54,45 @@ def test_specialize_is_a_validated_property():
     assert timebound.load(scene).integrator().options.specialize is False
     with pytest.raises(ValueError, match="specialize"):
         timebound.render(shipped("cornell-box.xml", res=8), specialize="yes")
+
+
+def _lone(shape: dict, env: bool = False) -> dict:
+    from timebound.stress import camera
+    scene = {"type": "scene", "sensor": camera(origin=(0, 1, 4), res=16), "shape": shape,
+             "key": {"type": "point", "position": [2, 2, 2], "intensity": {"type": "rgb", "value": 8}},
+             "fill": {"type": "point", "position": [-2, -1, 1], "intensity": {"type": "rgb", "value": 3}}}
+    if env:
+        scene["sky"] = {"type": "constant", "radiance": {"type": "rgb", "value": 0.3}}
+    return scene
+
+
+@pytest.mark.parametrize("policy", ["paths", "weight"])
+@pytest.mark.parametrize("shape,env", [
+    ({"type": "sphere", "bsdf": {"type": "plastic"}}, False),
+    ({"type": "cube", "to_world": mi.ScalarTransform4f().translate([0.2, 0, 0]).scale([1, 0.6, 0.8])},
+     True),
+    ({"type": "rectangle", "bsdf": {"type": "twosided", "bsdf": {"type": "diffuse"}}}, False),
+])
+def test_a_lone_convex_or_flat_shape_traces_no_shadow_ray(shape, env, policy):
+    scene = mi.load_dict(_lone(shape, env))
+    assert "no-occlusion" in timebound.analyze(scene).switches()
+    fast = timebound.render(scene, spp=8, seed=4, policy=policy)
+    slow = timebound.render(scene, spp=8, seed=4, policy=policy, specialize=False)
+    assert fast.report.rays["shadow"] == 0 < slow.report.rays["shadow"]
+    assert np.abs(fast.image - slow.image).max() <= 1e-5 * max(1.0, float(slow.image.max()))
+
+
+@pytest.mark.parametrize("shape", [
+    {"type": "sphere", "flip_normals": True},
+    {"type": "sphere", "bsdf": {"type": "twosided", "bsdf": {"type": "diffuse"}}},
+    {"type": "sphere", "bsdf": {"type": "dielectric"}},
+    {"type": "sphere", "emitter": {"type": "area"}},
+    {"type": "cube", "flip_normals": True},
+    {"type": "cylinder"},
+])
+def test_shapes_that_can_shadow_themselves_keep_their_shadow_rays(shape):
+    assert timebound.analyze(mi.load_dict(_lone(shape))).occlusion
+    two = _lone({"type": "sphere"})
+    two["floor"] = {"type": "rectangle", "to_world": mi.ScalarTransform4f().translate([0, -1, 0])
+                    .rotate([1, 0, 0], -90).scale(4)}
+    assert timebound.analyze(mi.load_dict(two)).occlusion

@@ -10,7 +10,13 @@ image to float precision):
   lookup, its MIS weight and its evaluation;
 * ``no-light-sampling``: no lobe that light sampling can reach (every BSDF
   is a perfect mirror, glass or pass-through) or no emitter at all, so no
-  emitter is sampled and no shadow ray is traced.
+  emitter is sampled and no shadow ray is traced;
+* ``no-occlusion``: nothing can block a shadow ray where the light it
+  carries could be reflected: the scene is one shape that is not an
+  emitter, either flat (a segment leaving a plane never meets it again) or
+  convex with outward normals, a one-sided BSDF and no transmission (a
+  shadow ray it could block points into the body, where that BSDF reflects
+  nothing). Emitters are sampled as before; no shadow ray is traced.
 
 The random numbers those steps would have drawn are still drawn, so that a
 specialised render traces the same paths as a general one.
@@ -21,6 +27,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import mitsuba as mi
+import numpy as np
 
 
 @dataclass
@@ -35,6 +42,8 @@ class SceneNeeds:
     classic_terms: list = field(default_factory=list)
     emitters: dict = field(default_factory=dict)   # kind -> count
     emitters_hittable: bool = False
+    #: Whether any shadow ray could be blocked where its light would count.
+    occlusion: bool = True
     environment: bool = False
     bbox_min: tuple = (0.0, 0.0, 0.0)
     bbox_max: tuple = (0.0, 0.0, 0.0)
@@ -55,12 +64,15 @@ class SceneNeeds:
             used.append("no-emitter-hits")
         if not self.light_sampling_useful:
             used.append("no-light-sampling")
+        elif not self.occlusion:
+            used.append("no-occlusion")
         return used
 
     def __str__(self):
         kinds = ", ".join(f"{n} {k}" for k, n in sorted(self.emitters.items())) or "none"
         return (f"{self.shapes} shapes, lobes: {', '.join(self.lobes) or 'none'}; emitters: "
                 f"{kinds}; an emitter can be hit: {'yes' if self.emitters_hittable else 'no'}; "
+                f"anything can block a shadow ray: {'yes' if self.occlusion else 'no'}; "
                 f"environment: {'yes' if self.environment else 'black'}; size "
                 f"{self.scale:.3g}; switches: {', '.join(self.switches()) or 'none'}")
 
@@ -107,9 +119,77 @@ def analyze(scene: mi.Scene) -> SceneNeeds:
         emitters[kind] = emitters.get(kind, 0) + 1
         hittable |= kind in ("area", "environment", "other")
     box = scene.bbox()
-    return SceneNeeds(shapes=len(scene.shapes()), lights=len(scene.emitters()),
+    shapes = scene.shapes()
+    occlusion = len(shapes) != 1 or not _cannot_shadow_itself(shapes[0])
+    return SceneNeeds(shapes=len(shapes), lights=len(scene.emitters()),
                       lobes=sorted(lobes), classic_terms=sorted(classic_terms),
-                      emitters=emitters, emitters_hittable=hittable,
+                      emitters=emitters, emitters_hittable=hittable, occlusion=occlusion,
                       environment=scene.environment() is not None,
                       bbox_min=tuple(float(v) for v in box.min),
                       bbox_max=tuple(float(v) for v in box.max))
+
+
+def _cannot_shadow_itself(shape) -> bool:
+    """Whether a shape alone can block no shadow ray whose light its BSDF
+    would reflect: flat, or convex with outward (geometric) normals and a
+    one-sided BSDF that transmits nothing."""
+    if shape.is_emitter() or shape.bsdf() is None:
+        return False
+    flags = shape.bsdf().flags()
+    opaque_front = not (_has(flags, mi.BSDFFlags.BackSide) or _has(flags, mi.BSDFFlags.Transmission)
+                        or _has(flags, mi.BSDFFlags.Null))
+    name = shape.class_name()
+    if name in ("Disk", "Rectangle"):
+        return True
+    if name == "Sphere":
+        return opaque_front and _normals_point_out(shape, shape.bbox().center())
+    if not shape.is_mesh() or shape.face_count() * shape.vertex_count() > 1 << 22:
+        return False                # (the convexity test is quadratic)
+    arrays = _mesh_arrays(shape)
+    if arrays is None or len(arrays[2]) == 0:
+        return False
+    points, normals, faces = arrays
+    a, b, c = (points[faces[:, k]] for k in range(3))
+    n = np.cross(b - a, c - a)
+    length = np.linalg.norm(n, axis=1)
+    keep = length > 0
+    n, a = n[keep] / length[keep, None], a[keep]
+    tolerance = 1e-5 * max(float(np.ptp(points, axis=0).max()), 1e-30)
+    # Signed distances of every vertex to every face's plane.
+    side = n @ points.T - np.einsum("fk,fk->f", n, a)[:, None]
+    if np.all(np.abs(side) <= tolerance):
+        return True                                    # planar
+    convex = np.all(np.all(side <= tolerance, axis=1) | np.all(side >= -tolerance, axis=1))
+    if not (opaque_front and convex and _normals_point_out(shape, points.mean(axis=0))):
+        return False
+    if normals is not None:
+        # Shading normals must be the geometric ones, or a light just below
+        # the face would count and yet be blocked by the body.
+        face_normals = np.repeat(n, 3, axis=0)
+        corner = normals[faces[keep].ravel()]
+        if np.any(np.abs(np.einsum("ck,ck->c", corner, face_normals)) < 1 - 1e-6):
+            return False
+    return True
+
+
+def _normals_point_out(shape, centre) -> bool:
+    """Whether the shading normals at a few points of a convex shape point
+    away from a point inside it (flip_normals turns them in)."""
+    samples = mi.Point2f(np.linspace(0.05, 0.95, 16), np.linspace(0.95, 0.05, 16) ** 2)
+    ps = shape.sample_position(0.0, samples)
+    outward = np.array(ps.p) - np.asarray(centre, np.float64)[:, None]
+    return bool(np.all(np.einsum("ki,ki->i", np.array(ps.n), outward) > 0))
+
+
+def _mesh_arrays(shape):
+    """Vertex positions, vertex normals (or None) and faces of a mesh; None
+    where the mesh does not expose them."""
+    params = mi.traverse(shape)
+    if "vertex_positions" not in params or "faces" not in params:
+        return None
+    points = np.array(params["vertex_positions"], np.float64).reshape(-1, 3)
+    faces = np.array(params["faces"], np.int64).reshape(-1, 3)
+    normals = None
+    if shape.has_vertex_normals():
+        normals = np.array(params["vertex_normals"], np.float64).reshape(-1, 3)
+    return points, normals, faces

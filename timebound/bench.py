@@ -513,16 +513,18 @@ def equal_spp(rounds: int, reps: int, scene: str = "cornell-box.xml", spp: int =
     return "\n".join(lines)
 
 
-SPECIALIZE_CASES = (("two-spheres.xml", "paths"), ("two-spheres.xml", "weight"))
+SPECIALIZE_CASES = (("two-spheres.xml", "paths"), ("two-spheres.xml", "weight"),
+                    ("lone-sphere.xml", "paths"), ("lone-sphere.xml", "weight"))
 
 
 def specialize(rounds: int, reps: int, progress=print) -> str:
+    import timebound
     lines = ["Complete renders (32 spp, `max_depth` 8) with the switches the analysis "
-             "allows (`no-emitter-hits` here: point lights only) and with "
-             "`specialize=False`, each in its own process, alternating.", "",
-             "| scene | policy | median time, specialised (s) | general (s) | speed-up |",
-             "|---|---|---|---|---|"]
+             "allows and with `specialize=False`, each in its own process, alternating.", "",
+             "| scene | switches | policy | median time, specialised (s) | general (s) "
+             "| speed-up |", "|---|---|---|---|---|---|"]
     for scene, policy in SPECIALIZE_CASES:
+        switches = ", ".join(timebound.analyze(timebound.load(_scene_path(scene))).switches())
         times = {True: [], False: []}
         for r in range(rounds):
             for on in (True, False):
@@ -530,7 +532,8 @@ def specialize(rounds: int, reps: int, progress=print) -> str:
                 times[on] += _run_worker("timebound", {"policy": policy, "specialize": on},
                                          scene, 32, 8, reps)["times"]
         fast, slow = np.median(times[True]), np.median(times[False])
-        lines.append(f"| {scene} | {policy} | {fast:.3f} | {slow:.3f} | {slow / fast:.2f} |")
+        lines.append(f"| {scene} | {switches} | {policy} | {fast:.3f} | {slow:.3f} "
+                     f"| {slow / fast:.2f} |")
     return "\n".join(lines)
 
 
