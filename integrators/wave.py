@@ -67,6 +67,8 @@ class WaveSettings:
     #: Shadow rays pass through straight-through classic surfaces, dimmed by
     #: their transmittance (Tachyon's filtered shadows; whitted style).
     filtered_shadows: bool = False
+    #: End a path whose throughput falls below this (0: never; biased).
+    cutoff: float = 0.0
     #: Whether a shadow ray can be blocked at all (analysis: ``no-occlusion``
     #: turns it off, and with it every shadow ray).
     occlusion: bool = True
@@ -168,7 +170,8 @@ def splat_paths(block: mi.ImageBlock, rec: Records, active=True, stats=None) -> 
 def run_wave(scene: mi.Scene, rec: Records, settings: WaveSettings, stats=None):
     """Advance every lane's path by one vertex. Returns the next records,
     per-lane counts (shadow rays traced, paths ended for a non-finite
-    throughput, paths whose non-finite radiance was dropped) and whether the
+    throughput, paths whose non-finite radiance was dropped, paths ended by
+    the ``cutoff``) and whether the
     path ended (its radiance is then final, to be splatted). ``stats`` (a
     PixelStats), when given, receives the features of camera rays' hits."""
     max_depth = max_depth_u32(settings.max_depth)
@@ -279,6 +282,10 @@ def run_wave(scene: mi.Scene, rec: Records, settings: WaveSettings, stats=None):
     # ends the path here rather than poisoning the film; counted.
     broken = continues & ~dr.isfinite(throughput_max)
     continues &= ~broken
+    if settings.cutoff > 0.0:
+        # An approximation the user asked for: weak paths end (counted).
+        weak = continues & (throughput_max < settings.cutoff)
+        continues &= ~weak
 
     # ---- 2b/4. Shadow ray now or later ------------------------------------
     if settings.sample_emitters:
@@ -321,7 +328,8 @@ def run_wave(scene: mi.Scene, rec: Records, settings: WaveSettings, stats=None):
     # Guard: radiance that is NaN or infinite is dropped with its path; counted.
     spoiled = alive & ~dr.isfinite(dr.max(L))
     L[spoiled] = 0.0
-    counts = mi.Vector3u(shadows, mi.UInt32(broken), mi.UInt32(spoiled))
+    counts = mi.Vector4u(shadows, mi.UInt32(broken), mi.UInt32(spoiled),
+                         mi.UInt32(weak) if settings.cutoff > 0.0 else 0)
 
     # ---- Next records -------------------------------------------------------
     out = record_type(settings.split_delta)(
@@ -375,7 +383,7 @@ def trace_paths(scene: mi.Scene, rec: Records, settings: WaveSettings, stats=Non
     :func:`run_wave` summed over the path."""
     immediate = dataclasses.replace(settings, deferred=False)
     n = dr.width(rec.alive)
-    bounces, counts = dr.zeros(mi.UInt32, n), dr.zeros(mi.Vector3u, n)
+    bounces, counts = dr.zeros(mi.UInt32, n), dr.zeros(mi.Vector4u, n)
     # A loop variable that enters as a literal is presumed to stay one; in a
     # scene that cannot light a path (no emitter, no shape) the radiance does,
     # until Dr.Jit re-records the loop and finds it does not. Entering it as

@@ -96,3 +96,23 @@ def test_shapes_that_can_shadow_themselves_keep_their_shadow_rays(shape):
     two["floor"] = {"type": "rectangle", "to_world": mi.ScalarTransform4f().translate([0, -1, 0])
                     .rotate([1, 0, 0], -90).scale(4)}
     assert timebound.analyze(mi.load_dict(two)).occlusion
+
+
+@pytest.mark.parametrize("policy", ["paths", "weight"])
+def test_cutoff_ends_weak_paths_and_only_darkens(policy):
+    """With the same random numbers a path the cutoff ends keeps the light
+    it had: every pixel is at most what the full paths give, and the count
+    says how many paths were cut."""
+    scene = timebound.load(shipped("cornell-box.xml", res=16))
+    full = timebound.render(scene, spp=8, seed=2, policy=policy)
+    cut = timebound.render(scene, spp=8, seed=2, policy=policy, cutoff=0.2)
+    assert full.report.paths_below_cutoff == 0 < cut.report.paths_below_cutoff
+    assert cut.report.rays["bounce"] < full.report.rays["bounce"]
+    assert (cut.image <= full.image + 1e-5 * full.image.max()).all()
+    assert cut.image.mean() < full.image.mean()
+
+
+@pytest.mark.parametrize("value", [-0.1, 1.0, float("nan"), "0.1", True])
+def test_cutoff_is_validated(value):
+    with pytest.raises(ValueError, match="cutoff"):
+        timebound.render(shipped("cornell-box.xml", res=8), spp=1, cutoff=value)

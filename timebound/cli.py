@@ -39,13 +39,16 @@ def _add_render_options(p: argparse.ArgumentParser) -> None:
                         "(the classic look of Tachyon and the SPD renderers)")
     p.add_argument("--split-delta", action="store_true", default=None,
                    help="trace both the mirror and the transmitted child at a hit")
+    p.add_argument("--cutoff", type=float, default=None,
+                   help="end paths whose throughput falls below this (biased; default 0: off)")
     p.add_argument("--warmup", action="store_true",
                    help="compile the kernels before the clock starts")
 
 
 def _render_kwargs(args) -> dict:
     kwargs = {"budget": args.budget, "spp": args.spp, "seed": args.seed}
-    for name in ("policy", "shadows", "max_depth", "reconstruct", "style", "split_delta"):
+    for name in ("policy", "shadows", "max_depth", "reconstruct", "style", "split_delta",
+                 "cutoff"):
         value = getattr(args, name)
         if value is not None:
             kwargs[name] = value

@@ -34,6 +34,9 @@ class RenderOptions:
     ``None``: none. ``split_delta``: at a hit, trace both the mirror and the
     transmitted child instead of one at random (the same image, less noise
     where mirrors and glass meet; :mod:`timebound.integrators.split`).
+    ``cutoff``: end a path once its throughput (the largest share of what
+    it brings that reaches the pixel) falls below this, as classic ray
+    tracers stop weak rays; an approximation, biased (darker), off at 0.
     """
 
     budget: float | None = None
@@ -51,6 +54,7 @@ class RenderOptions:
     style: str = "path"
     background: tuple | None = None
     split_delta: bool = False
+    cutoff: float = 0.0
 
     def __post_init__(self):
         _check_budget(self.budget)
@@ -76,6 +80,11 @@ class RenderOptions:
         if self.reconstruct not in METHODS:
             raise ValueError(f"reconstruct: expected one of {', '.join(METHODS)}, "
                              f"got {self.reconstruct!r}")
+        if (isinstance(self.cutoff, bool) or not isinstance(self.cutoff, (int, float))
+                or not (0.0 <= self.cutoff < 1.0)):
+            raise ValueError(f"cutoff: expected a throughput in [0, 1) (0: off), "
+                             f"got {self.cutoff!r}")
+        object.__setattr__(self, "cutoff", float(self.cutoff))
         _check_int("wave_size", self.wave_size, minimum=1, optional=True)
         _check_int("pool_capacity", self.pool_capacity, minimum=1)
         from .policies import resolve_policy

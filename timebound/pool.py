@@ -37,6 +37,8 @@ class WaveResult:
     #: radiance was dropped (the kernels' guards).
     broken: int = 0
     spoiled: int = 0
+    #: Paths ended because their throughput fell below the ``cutoff``.
+    weak: int = 0
 
 
 class Pool:
@@ -152,9 +154,10 @@ class Pool:
         out, bounces, counts = stages.paths(stages.spawn(rank + dr.opaque(mi.UInt32, next_rank)))
         stages.splat(out)
         dr.eval(*stages.outputs(), bounces, counts)
-        shadow, broken, spoiled = _totals(counts)
+        shadow, broken, spoiled, weak = _totals(counts)
         return WaveResult(lanes=lanes, camera=lanes, bounce=int(dr.sum(bounces)[0]) - lanes,
-                          shadow=shadow, finished=lanes, broken=broken, spoiled=spoiled)
+                          shadow=shadow, finished=lanes, broken=broken, spoiled=spoiled,
+                          weak=weak)
 
     def _spawn(self, stages, slots: mi.UInt32, next_rank: int, count: int) -> None:
         """Camera records for ranks next_rank.. into these free slots."""
@@ -168,12 +171,12 @@ class Pool:
         n_finished = dr.width(done)
         if n_finished:
             stages.splat(dr.gather(self.record, out, done))
-        shadow, broken, spoiled = _totals(counts)
+        shadow, broken, spoiled, weak = _totals(counts)
         self.n_alive = self.n_alive + n_new - n_finished
         return WaveResult(lanes=lanes, camera=n_new, bounce=n_bounce, shadow=shadow,
-                          finished=n_finished, broken=broken, spoiled=spoiled)
+                          finished=n_finished, broken=broken, spoiled=spoiled, weak=weak)
 
 
-def _totals(counts: mi.Vector3u) -> tuple[int, int, int]:
+def _totals(counts: mi.Vector4u) -> tuple[int, int, int, int]:
     """Sums of the per-lane counts of a wave, in one reduction."""
     return tuple(int(v) for v in dr.sum(counts, axis=1).numpy().ravel())

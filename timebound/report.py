@@ -37,6 +37,9 @@ class Report:
                                                    "non-finite radiance": 0})
     #: Paths the policy ended early (``deadline``: their share ran out).
     paths_cut: int = 0
+    #: Paths ended because their throughput fell below ``cutoff`` (an
+    #: approximation: the image is biased where this is not 0).
+    paths_below_cutoff: int = 0
     paths_in_flight: int = 0
     shadows_pending: int = 0
     width: int = 0

@@ -141,7 +141,7 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
                             whitted=whitted,
                             ambient=whitted and "ambient" in needs.classic_terms,
                             background=options.background,
-                            split_delta=options.split_delta,
+                            split_delta=options.split_delta, cutoff=options.cutoff,
                             filtered_shadows=whitted and "straight-through" in needs.classic_terms)
     capacity = options.pool_capacity
     largest_wave = min(options.wave_size or capacity, capacity)
@@ -268,6 +268,7 @@ def _record_wave(report: Report, result, seconds: float) -> None:
     report.rays["shadow"] += result.shadow
     report.dropped["non-finite throughput"] += result.broken
     report.dropped["non-finite radiance"] += result.spoiled
+    report.paths_below_cutoff += result.weak
 
 
 def _select(pool: Pool, policy, lanes: int, n_camera: int, next_rank: int):

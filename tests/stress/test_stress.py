@@ -27,7 +27,7 @@ def test_invariants(case, policy):
         result = timebound.render(scene, spp=4, seed=11, policy=policy, shadows=shadows,
                                   max_depth=max_depth, pool_capacity=1 << 14)
         image = np.asarray(result.tensor)
-        assert np.isfinite(image).all(), (case, shadows)
+        assert np.isfinite(image).all() and np.isfinite(result.raw).all(), (case, shadows)
         assert result.report.completed
         scale = max(float(np.abs(image).max()), 1e-30)
         assert image.min() >= -1e-6 * scale, (case, shadows, float(image.min()))
