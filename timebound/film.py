@@ -5,9 +5,7 @@ them black, they are filled from their traced neighbours by pull-push
 (Gortler et al. 1996): the weighted image is averaged down a pyramid until
 every cell has weight, then the coarse levels fill the holes of the finer
 ones on the way back up. Traced pixels keep their values exactly. It runs
-inside the budget, in float32; at the finest level it touches the traced
-pixels only (3 ms instead of 8 for 512x512 with 1% of it traced, where the
-fill decides whether a 20 ms budget can trace anything at all).
+inside the budget, in float32.
 """
 
 from __future__ import annotations
@@ -45,6 +43,11 @@ def _up(color: np.ndarray, h: int, w: int) -> np.ndarray:
     return np.repeat(np.repeat(color, 2, axis=0), 2, axis=1)[:h, :w]
 
 
+#: Share of traced pixels up to which the finest level is summed and filled
+#: pixel by pixel (bincount, fancy indexing); above it, as whole arrays.
+SPARSE_SHARE = 0.2
+
+
 def pull_push(image: np.ndarray, weights: np.ndarray) -> np.ndarray:
     """Fill the pixels of zero weight of ``image`` (H x W x C, already
     normalised) from their neighbours; pixels with weight keep their value."""
@@ -52,22 +55,21 @@ def pull_push(image: np.ndarray, weights: np.ndarray) -> np.ndarray:
     if covered.all() or not covered.any():
         return image
     # Each level holds colour times weight (weights clamped to 1), so that
-    # blending on the way up is one multiply-add. The finest level's weights
-    # are 0 or 1, so its pull and push touch the traced pixels alone: the
-    # first coarse level is summed from them (bincount), and the filled
-    # image is the coarse one repeated with the traced pixels put back.
+    # blending on the way up is one multiply-add; at the finest level the
+    # weights are 0 or 1 and the blend keeps traced pixels exactly. Where
+    # few pixels are traced, the finest level's pull and push touch those
+    # alone (the first coarse level summed from them, the coarse image
+    # repeated with them put back): 3 instead of 11 ms at 512x512 with 1%
+    # traced; where many are, whole arrays are faster.
     h, w, c = image.shape
-    traced = np.flatnonzero(covered)
-    colours = np.asarray(image, np.float32).reshape(-1, c)[traced]
-    y, x = np.divmod(traced, w)
-    h1, w1 = (h + 1) // 2, (w + 1) // 2
-    cell = (y // 2) * w1 + x // 2
-    count = np.bincount(cell, minlength=h1 * w1).reshape(h1, w1).astype(np.float32)
-    sums = np.stack([np.bincount(cell, colours[:, k], h1 * w1) for k in range(c)], axis=-1)
-    weight = np.minimum(count, 1.0)
-    weighted = sums.reshape(h1, w1, c).astype(np.float32) * \
-        (weight / np.maximum(count, 1.0))[..., None]
-    levels = [(weighted, weight)]
+    dtype, image = image.dtype, np.asarray(image, np.float32)
+    if covered.mean() <= SPARSE_SHARE:
+        traced = np.flatnonzero(covered)
+        colours = image.reshape(-1, c)[traced]
+        levels = [_first_level(traced, colours, h, w)]
+    else:
+        weight0 = covered.astype(np.float32)
+        levels = [_down(image * weight0[..., None], weight0)]
     while max(levels[-1][1].shape) > 1 and not levels[-1][1].all():
         levels.append(_down(*levels[-1]))
     weighted, weight = levels[-1]
@@ -78,5 +80,23 @@ def pull_push(image: np.ndarray, weights: np.ndarray) -> np.ndarray:
         up += fine_weighted
         color = up
     filled = np.ascontiguousarray(_up(color, h, w))
-    filled.reshape(-1, c)[traced] = colours
-    return filled.astype(image.dtype, copy=False)
+    if covered.mean() <= SPARSE_SHARE:
+        filled.reshape(-1, c)[traced] = colours
+    else:
+        np.copyto(filled, image, where=covered[..., None])
+    return filled.astype(dtype, copy=False)
+
+
+def _first_level(traced: np.ndarray, colours: np.ndarray, h: int, w: int):
+    """The first pull step from the traced pixels alone (flat indices and
+    their colours, each of weight one): what :func:`_down` gives."""
+    y, x = np.divmod(traced, w)
+    h1, w1 = (h + 1) // 2, (w + 1) // 2
+    cell = (y // 2) * w1 + x // 2
+    count = np.bincount(cell, minlength=h1 * w1).reshape(h1, w1).astype(np.float32)
+    sums = np.stack([np.bincount(cell, colours[:, k], h1 * w1)
+                     for k in range(colours.shape[1])], axis=-1)
+    weight = np.minimum(count, 1.0)
+    weighted = sums.reshape(h1, w1, -1).astype(np.float32) * \
+        (weight / np.maximum(count, 1.0))[..., None]
+    return weighted, weight
