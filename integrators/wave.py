@@ -403,8 +403,8 @@ def trace_paths(scene: mi.Scene, rec: Records, settings: WaveSettings, stats=Non
 
 
 def run_shadow_wave(scene: mi.Scene, rec: Records, settings: WaveSettings):
-    """Trace only the pending shadow rays of these records, taking back the
-    light of those that are blocked. Used to settle deferred shadows when no
+    """Trace only the pending shadow rays of these records, adding the
+    light of those that arrive. Used to settle deferred shadows when no
     further bounce will come (the deadline), at a fraction of a wave's cost.
     Returns (L, s_pending) for the lanes."""
     return settle_shadow(scene, rec, rec.L, settings), dr.zeros(mi.Bool, dr.width(rec.s_pending))

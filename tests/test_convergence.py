@@ -63,7 +63,7 @@ def test_hide_emitters_matches_path(path_integrator):
 
 def test_deferred_and_immediate_agree_to_float_precision():
     """Same seed, same random numbers: deferring a shadow ray only moves when
-    its light is taken back, so the two images differ by rounding alone."""
+    its light joins the path, so the two images differ by rounding alone."""
     scene = mi.load_dict(mirror_glass_scene())
     a = timebound.render(scene, spp=8, seed=3, shadows="deferred").image
     b = timebound.render(scene, spp=8, seed=3, shadows="immediate").image
