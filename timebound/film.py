@@ -31,7 +31,12 @@ def _sum2x2(a: np.ndarray) -> np.ndarray:
 def _down(weighted: np.ndarray, weight: np.ndarray):
     """One pull step: 2x2 sums of weighted colour and of weight; returns the
     coarse level's weighted colour (colour times clamped weight) and weight."""
-    sum_c, sum_w = _sum2x2(weighted), _sum2x2(weight)
+    return _clamped(_sum2x2(weighted), _sum2x2(weight))
+
+
+def _clamped(sum_c: np.ndarray, sum_w: np.ndarray):
+    """A coarse level from its sums: the weight clamped to 1, the colour
+    scaled with it."""
     clamped = np.minimum(sum_w, 1.0)
     scale = clamped / np.maximum(sum_w, 1e-30)
     return sum_c * scale[..., None], clamped
@@ -63,7 +68,8 @@ def pull_push(image: np.ndarray, weights: np.ndarray) -> np.ndarray:
     # traced; where many are, whole arrays are faster.
     h, w, c = image.shape
     dtype, image = image.dtype, np.asarray(image, np.float32)
-    if covered.mean() <= SPARSE_SHARE:
+    sparse = covered.mean() <= SPARSE_SHARE
+    if sparse:
         traced = np.flatnonzero(covered)
         colours = image.reshape(-1, c)[traced]
         levels = [_first_level(traced, colours, h, w)]
@@ -80,7 +86,7 @@ def pull_push(image: np.ndarray, weights: np.ndarray) -> np.ndarray:
         up += fine_weighted
         color = up
     filled = np.ascontiguousarray(_up(color, h, w))
-    if covered.mean() <= SPARSE_SHARE:
+    if sparse:
         filled.reshape(-1, c)[traced] = colours
     else:
         np.copyto(filled, image, where=covered[..., None])
@@ -96,7 +102,4 @@ def _first_level(traced: np.ndarray, colours: np.ndarray, h: int, w: int):
     count = np.bincount(cell, minlength=h1 * w1).reshape(h1, w1).astype(np.float32)
     sums = np.stack([np.bincount(cell, colours[:, k], h1 * w1)
                      for k in range(colours.shape[1])], axis=-1)
-    weight = np.minimum(count, 1.0)
-    weighted = sums.reshape(h1, w1, -1).astype(np.float32) * \
-        (weight / np.maximum(count, 1.0))[..., None]
-    return weighted, weight
+    return _clamped(sums.reshape(h1, w1, -1).astype(np.float32), count)

@@ -107,6 +107,22 @@ class Pool:
         dr.eval(self.records.L, self.records.s_pending)
         return len(slots)
 
+    def end_paths(self, scene, stages, slots: np.ndarray) -> int:
+        """End the paths in ``slots`` now, with the light they gathered: their
+        pending shadow rays traced, their radiance splatted, the slots freed.
+        Returns the shadow rays traced."""
+        if len(slots) == 0:
+            return 0
+        rec = self.records
+        settled = self.settle_shadows(scene, slots[rec.s_pending.numpy()[slots]],
+                                      stages.settings)
+        index = mi.UInt32(np.ascontiguousarray(slots, np.uint32))
+        stages.splat(dr.gather(self.record, rec, index))
+        dr.scatter(rec.alive, False, index)
+        dr.eval(*stages.outputs(), rec.alive)  # while the memory ``index`` maps is there
+        self.n_alive -= len(slots)
+        return settled
+
     def advance_all(self, stages, n_new: int, next_rank: int) -> WaveResult:
         """Advance every live record and give ``n_new`` free slots a camera
         sample each (ranks ``next_rank`` onward, in slot order)."""

@@ -320,17 +320,8 @@ def _cut(scene, pool: Pool, stages: WaveStages) -> tuple[int, int]:
     cut = stages.policy.cut(pool.records) if pool.n_alive else None
     if cut is None:
         return 0, 0
-    rec = pool.records
-    slots = np.flatnonzero((rec.alive & cut).numpy())
-    if len(slots) == 0:
-        return 0, 0
-    settled = pool.settle_shadows(scene, slots[rec.s_pending.numpy()[slots]], stages.settings)
-    index = mi.UInt32(slots.astype(np.uint32))
-    stages.splat(dr.gather(pool.record, rec, index))
-    dr.scatter(rec.alive, False, index)
-    dr.eval(*stages.outputs(), rec.alive)  # while the memory ``index`` maps is there
-    pool.n_alive -= len(slots)
-    return len(slots), settled
+    slots = np.flatnonzero((pool.records.alive & cut).numpy())
+    return len(slots), pool.end_paths(scene, stages, slots)
 
 
 def _settle_and_develop(scene, pool: Pool, stages: WaveStages):
