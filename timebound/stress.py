@@ -186,12 +186,20 @@ CASES = {
 }
 
 
+def render_both_shadow_modes(scene, policy: str, max_depth: int) -> dict:
+    """A case rendered to completion (4 spp, seed 11) with deferred and with
+    immediate shadows, the same random numbers in both: shadow mode ->
+    :class:`timebound.Result`."""
+    import timebound
+    return {shadows: timebound.render(scene, spp=4, seed=11, policy=policy, shadows=shadows,
+                                      max_depth=max_depth, pool_capacity=1 << 14)
+            for shadows in ("deferred", "immediate")}
+
+
 def study(rounds: int, reps: int, progress=print) -> str:
     """Render every case to completion (16x16, 4 spp, both policies and
     shadow modes) and tabulate what the guards dropped, the most negative
     pixel and the largest per-pixel difference of deferred and immediate."""
-    import timebound
-
     lines = ["Each case rendered to completion at 16x16, 4 spp, seed 11, with the `weight` "
              "(one bounce per wave) and `paths` policies, deferred and immediate shadows; "
              "rays and dropped paths summed over the four renders.", "",
@@ -205,10 +213,7 @@ def study(rounds: int, reps: int, progress=print) -> str:
         lowest, worst = 0.0, 0.0
         for policy in ("weight", "paths"):
             images = {}
-            for shadows in ("deferred", "immediate"):
-                result = timebound.render(scene, spp=4, seed=11, policy=policy,
-                                          shadows=shadows, max_depth=max_depth,
-                                          pool_capacity=1 << 14)
+            for shadows, result in render_both_shadow_modes(scene, policy, max_depth).items():
                 report = result.report
                 rays += sum(report.rays.values())
                 broken += report.dropped["non-finite throughput"]

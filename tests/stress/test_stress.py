@@ -14,7 +14,8 @@ import pytest
 import mitsuba as mi
 import timebound
 from timebound.accumulation import radiance_per_sample
-from timebound.stress import CASES, nan_texture, room_beside_a_sun, table_lit_from_above
+from timebound.stress import (CASES, nan_texture, render_both_shadow_modes, room_beside_a_sun,
+                              table_lit_from_above)
 
 
 @pytest.mark.parametrize("policy", ["weight", "paths"])
@@ -23,9 +24,7 @@ def test_invariants(case, policy):
     make, max_depth = CASES[case]
     scene = mi.load_dict(make())
     images = {}
-    for shadows in ("deferred", "immediate"):
-        result = timebound.render(scene, spp=4, seed=11, policy=policy, shadows=shadows,
-                                  max_depth=max_depth, pool_capacity=1 << 14)
+    for shadows, result in render_both_shadow_modes(scene, policy, max_depth).items():
         image = np.asarray(result.tensor)
         assert np.isfinite(image).all() and np.isfinite(result.raw).all(), (case, shadows)
         assert result.report.completed
