@@ -277,3 +277,41 @@ def test_every_policy_converges_to_the_same_image():
     assert reference.max() > 0
     for name, image in images.items():
         assert np.abs(image - reference).max() <= 1e-5 * reference.max(), name
+
+
+def _every_sample(policy, single=None):
+    """The (pixel, sample) pairs of every planned rank of a policy prepared
+    for a 120 x 100 image (larger than the Z-order's spread prefix and one
+    coherent block) at 3 spp."""
+    policy.prepare(120, 100, 3, seed=7)
+    if single is not None:
+        policy.plan_single_samples(single)
+    pixel, sample = samples(policy, range(policy.planned))
+    return pixel.astype(np.int64), sample.astype(np.int64)
+
+
+@pytest.mark.parametrize("name", sorted(BUILTIN_POLICIES))
+def test_every_policy_takes_each_sample_of_each_pixel_once(name):
+    pixel, sample = _every_sample(resolve_policy(name))
+    pairs = pixel * 3 + sample
+    assert len(pairs) == 12000 * 3 and len(np.unique(pairs)) == len(pairs)
+    if name not in ("scanline", "random"):
+        # Pass-major: each pass takes every pixel once.
+        for k in range(3):
+            assert np.array_equal(np.sort(pixel[12000 * k:12000 * (k + 1)]), np.arange(12000))
+
+
+@pytest.mark.parametrize("name", sorted(BUILTIN_POLICIES))
+def test_pixels_planned_for_one_sample_take_only_their_first(name):
+    single = np.random.default_rng(3).random((100, 120)) < 0.4
+    policy = resolve_policy(name)
+    pixel, sample = _every_sample(policy, single)
+    many = ~single.ravel()
+    assert policy.planned == 12000 + 2 * int(many.sum()) == len(pixel)
+    pairs = pixel * 3 + sample
+    assert len(np.unique(pairs)) == len(pairs)
+    assert np.all(sample[single.ravel()[pixel]] == 0)
+    assert np.array_equal(np.bincount(pixel, minlength=12000), np.where(many, 3, 1))
+    if name not in ("scanline", "random"):
+        assert np.array_equal(np.sort(pixel[:12000]), np.arange(12000))
+        assert policy.later_pass == many.sum()

@@ -46,23 +46,52 @@ class Policy:
         """Called once per render before the first wave."""
         self.width, self.height, self.spp, self.seed = width, height, spp, seed
         self.pixel_count = width * height
+        #: Camera samples the render plans (fewer than pixels x spp where
+        #: :meth:`plan_single_samples` was told of pixels that need one).
+        self.planned = self.pixel_count * spp
+        #: Camera samples of a pass after the first (the pixels that take more
+        #: than one sample).
+        self.later_pass = self.pixel_count
         self._spp = dr.opaque(mi.UInt32, spp)
         self._pixels = dr.opaque(mi.UInt32, self.pixel_count)
-        order = self.pixel_order()
-        # A copy in Dr.Jit's memory: converting a numpy array maps its memory.
-        self._order = None if order is None else \
-            dr.copy(mi.UInt32(np.ascontiguousarray(order, np.uint32)))
+        self._later_pixels = self._pixels
+        self._later_order = self.pixel_order()
+        first = self.first_pass_order()
+        self._order = _table(self._later_order)
+        self._first = self._order if first is None else _table(first)
 
     def pixel_order(self) -> np.ndarray | None:
         """Pixel indices in the order they are visited (``None``: raster)."""
         return None
+
+    def first_pass_order(self) -> np.ndarray | None:
+        """The order of the first pass, where it differs (``None``: the same)."""
+        return None
+
+    def plan_single_samples(self, single: np.ndarray) -> None:
+        """Plan only the first sample of the pixels where ``single`` (H x W
+        bool) is true: pixels whose other samples cannot change the image
+        (:mod:`timebound.background`). Called after :meth:`prepare`, before
+        the first wave. Every pixel keeps its first sample in the first pass;
+        the later passes skip these pixels."""
+        order = (np.arange(self.pixel_count) if self._later_order is None
+                 else np.asarray(self._later_order))
+        keep = order[~np.asarray(single, bool).ravel()[order]]
+        self.later_pass = len(keep)
+        self.planned = self.pixel_count + (self.spp - 1) * len(keep)
+        self._order = _table(keep)
+        self._later_pixels = dr.opaque(mi.UInt32, max(len(keep), 1))
 
     def _pixel_at(self, i: mi.UInt32) -> mi.UInt32:
         return i if self._order is None else dr.gather(mi.UInt32, self._order, i)
 
     def camera_sample(self, rank: mi.UInt32):
         """(pixel index, sample index) of the camera sample of this rank."""
-        return self._pixel_at(rank % self._pixels), rank // self._pixels
+        first = rank < self._pixels
+        later = rank - self._pixels
+        pixel = dr.select(first, _lookup(self._first, rank, first),
+                          _lookup(self._order, later % self._later_pixels, ~first))
+        return pixel, dr.select(first, 0, 1 + later // self._later_pixels)
 
     def camera_priority(self, rank: np.ndarray) -> np.ndarray:
         return np.zeros(len(rank), np.float32)
@@ -88,8 +117,26 @@ class PixelMajor(Policy):
     """Each pixel's samples one after another; older camera samples first, so
     that a pixel's ray tree finishes before later pixels take the waves."""
 
+    def prepare(self, width, height, spp, seed):
+        super().prepare(width, height, spp, seed)
+        self._ends = None
+
+    def plan_single_samples(self, single):
+        order = (np.arange(self.pixel_count) if self._later_order is None
+                 else np.asarray(self._later_order))
+        counts = np.where(np.asarray(single, bool).ravel()[order], 1, self.spp)
+        ends = np.cumsum(counts, dtype=np.int64)
+        self.planned = int(ends[-1])
+        # The rank after each pixel's last sample and of its first, in
+        # visiting order: a binary search finds a rank's pixel.
+        self._ends, self._starts = _table(ends), _table(ends - counts)
+
     def camera_sample(self, rank):
-        return self._pixel_at(rank // self._spp), rank % self._spp
+        if self._ends is None:
+            return self._pixel_at(rank // self._spp), rank % self._spp
+        last = self.pixel_count - 1
+        i = dr.binary_search(0, last, lambda k: dr.gather(mi.UInt32, self._ends, k) <= rank)
+        return self._pixel_at(i), rank - dr.gather(mi.UInt32, self._starts, i)
 
     def camera_priority(self, rank):
         return -rank.astype(np.float64)
@@ -156,15 +203,17 @@ COHERENT_BLOCK = 8192
 SPREAD_PREFIX = 4096
 
 
-@functools.lru_cache(maxsize=8)
-def coherent_zorder(width: int, height: int, seed: int, block: int = COHERENT_BLOCK):
-    """The scrambled Z-order with each run of ``block`` ranks sorted by pixel
-    index. A wave of whole blocks covers exactly the pixels the Z-order would
-    (spread over the image), but its neighbouring lanes now hold nearby
-    pixels, whose rays traverse the same nodes and splat into the same
-    memory: incoherent lanes cost about a third more."""
+@functools.lru_cache(maxsize=16)
+def coherent_zorder(width: int, height: int, seed: int, prefix: int = 0,
+                    block: int = COHERENT_BLOCK):
+    """The scrambled Z-order with each run of ``block`` ranks after the
+    first ``prefix`` sorted by pixel index. A wave of whole blocks covers
+    exactly the pixels the Z-order would (spread over the image), but its
+    neighbouring lanes now hold nearby pixels, whose rays traverse the same
+    nodes and splat into the same memory: incoherent lanes cost about a
+    third more."""
     order = scrambled_zorder(width, height, seed).copy()
-    for start in range(0, len(order), block):
+    for start in range(prefix, len(order), block):
         order[start:start + block].sort()
     order.flags.writeable = False
     return order
@@ -173,10 +222,11 @@ def coherent_zorder(width: int, height: int, seed: int, block: int = COHERENT_BL
 class ZOrderPolicy(Policy):
     """Pass-major in a scrambled, bit-reversed Z-order: every pass covers the
     image evenly, so any stopping point leaves an even spread of samples.
-    The first SPREAD_PREFIX samples take pixels in that order exactly (any
-    prefix of them is spread over the image, which matters when a tiny budget
-    cuts them); the rest take each block of it in pixel order, for coherent
-    lanes (a wave of whole blocks covers the same pixels)."""
+    The first SPREAD_PREFIX samples of the first pass take pixels in that
+    order exactly (any prefix of them is spread over the image, which
+    matters when a tiny budget cuts them); the rest take each block of it in
+    pixel order, for coherent lanes (a wave of whole blocks covers the same
+    pixels)."""
 
     name = "zorder"
 
@@ -186,22 +236,15 @@ class ZOrderPolicy(Policy):
     scramble = 0
 
     def pixel_order(self):
-        return scrambled_zorder(self.width, self.height, self.scramble)
+        return coherent_zorder(self.width, self.height, self.scramble)
 
-    def prepare(self, width, height, spp, seed):
-        super().prepare(width, height, spp, seed)
-        self._coherent = dr.copy(mi.UInt32(coherent_zorder(width, height, self.scramble)))
-
-    def camera_sample(self, rank):
-        index, sample = rank % self._pixels, rank // self._pixels
-        spread = dr.gather(mi.UInt32, self._order, index)
-        coherent = dr.gather(mi.UInt32, self._coherent, index)
-        return dr.select(rank < dr.opaque(mi.UInt32, SPREAD_PREFIX), spread, coherent), sample
+    def first_pass_order(self):
+        return coherent_zorder(self.width, self.height, self.scramble, prefix=SPREAD_PREFIX)
 
 
 class WeightPolicy(ZOrderPolicy):
     """Highest weight first, as in the priority-queue ray tracer: a camera
-    record weighs 1/(samples planned for its pixel) and a child inherits its
+    record weighs 1/spp (the samples planned a pixel) and a child inherits its
     parent's weight times the BSDF weight. So all first hits of a pass go
     before any bounce, and bright specular chains before dim diffuse ones."""
 
@@ -270,7 +313,7 @@ class DeadlinePolicy(WeightPolicy):
 
     def set_budget(self, budget, seconds_per_bounce):
         share = (math.inf if budget is None else
-                 budget / (self.pixel_count * self.spp * max(seconds_per_bounce, 1e-12)))
+                 budget / (self.planned * max(seconds_per_bounce, 1e-12)))
         #: Bounces a camera sample may take (None: no limit).
         self.bounces = None if share >= 1 << 31 else max(1, int(share))
 
@@ -290,6 +333,19 @@ class PathsPolicy(ZOrderPolicy):
 
     name = "paths"
     whole_paths = True
+
+
+def _table(values) -> mi.UInt32 | None:
+    """A copy in Dr.Jit's memory of an index table (converting a numpy array
+    maps its memory, which must then outlive every kernel that reads it)."""
+    if values is None:
+        return None
+    return dr.copy(mi.UInt32(np.ascontiguousarray(values, np.uint32)))
+
+
+def _lookup(table: mi.UInt32 | None, i: mi.UInt32, active) -> mi.UInt32:
+    """Entry ``i`` of an index table (``None``: the identity)."""
+    return i if table is None else dr.gather(mi.UInt32, table, i, active)
 
 
 BUILTIN_POLICIES = {cls.name: cls for cls in
