@@ -116,3 +116,63 @@ def test_cutoff_ends_weak_paths_and_only_darkens(policy):
 def test_cutoff_is_validated(value):
     with pytest.raises(ValueError, match="cutoff"):
         timebound.render(shipped("cornell-box.xml", res=8), spp=1, cutoff=value)
+
+
+def _ball_in_view(sky=None, rfilter="gaussian", **sensor) -> dict:
+    """A diffuse ball in the middle of a 64x64 view, under a point light."""
+    from timebound.stress import camera
+    view = camera(origin=(0, 0, 6), res=64, fov=40)
+    view.update(sensor)
+    view["film"]["rfilter"] = {"type": rfilter}
+    scene = {"type": "scene", "sensor": view, "ball": {"type": "sphere", "bsdf": {"type": "diffuse"}},
+             "light": {"type": "point", "position": [2, 3, 4], "intensity": {"type": "rgb", "value": 20}}}
+    if sky is not None:
+        scene["sky"] = sky
+    return scene
+
+
+CONSTANT_SKY = {"type": "constant", "radiance": {"type": "rgb", "value": [0.3, 0.4, 0.5]}}
+
+
+@pytest.mark.parametrize("policy", ["paths", "weight", "scanline"])
+@pytest.mark.parametrize("sky,rfilter", [(None, "gaussian"), (CONSTANT_SKY, "box"),
+                                         (CONSTANT_SKY, "gaussian")])
+def test_pixels_that_see_only_a_constant_background_take_one_sample(policy, sky, rfilter):
+    from timebound.background import single_sample_pixels
+    scene = mi.load_dict(_ball_in_view(sky, rfilter))
+    single = single_sample_pixels(scene, scene.sensors()[0])
+    assert single is not None and 0.2 < single.mean() < 0.8
+    fast = timebound.render(scene, spp=8, seed=4, policy=policy)
+    slow = timebound.render(scene, spp=8, seed=4, policy=policy, specialize=False)
+    assert "one-sample-background" in fast.report.specializations
+    assert fast.report.samples_planned == 64 * 64 + 7 * int((~single).sum())
+    assert fast.report.completed and fast.report.rays["camera"] == fast.report.samples_planned
+    assert np.abs(fast.image - slow.image).max() <= 1e-5 * max(1.0, float(slow.image.max()))
+    # What the spared pixels show, with all their samples, is the background.
+    background = 0.0 if sky is None else np.array([0.3, 0.4, 0.5], np.float32)
+    assert np.abs(slow.image[single] - background).max() <= 1e-6
+
+
+class _OwnOrder(timebound.Policy):
+    def camera_sample(self, rank):
+        return rank % self._pixels, rank // self._pixels
+
+
+@pytest.mark.parametrize("case", ["envmap", "thinlens", "inside", "cornell", "own-order"])
+def test_the_background_switch_stays_off_where_samples_could_matter(case):
+    from timebound.background import single_sample_pixels
+    sky = {"type": "envmap", "bitmap": mi.Bitmap(np.ones((4, 8, 3), np.float32))}
+    scene = _ball_in_view(sky if case == "envmap" else None)
+    if case == "thinlens":
+        scene["sensor"].update(type="thinlens", aperture_radius=0.05, focus_distance=6)
+    if case == "inside":
+        scene["ball"]["radius"] = 7.0
+    scene = shipped("cornell-box.xml", res=16) if case == "cornell" else mi.load_dict(scene)
+    policy = _OwnOrder() if case == "own-order" else "paths"
+    if case != "own-order":
+        # (the Cornell box's white walls are one merged mesh, whose bbox()
+        # Mitsuba leaves short of its vertices: the bound comes from those)
+        assert single_sample_pixels(scene, scene.sensors()[0]) is None
+    result = timebound.render(scene, spp=2, policy=policy)
+    assert "one-sample-background" not in result.report.specializations
+    assert result.report.samples_planned == 2 * result.report.width * result.report.height

@@ -16,10 +16,17 @@ image to float precision):
   emitter, either flat (a segment leaving a plane never meets it again) or
   convex with outward normals, a one-sided BSDF and no transmission (a
   shadow ray it could block points into the body, where that BSDF reflects
-  nothing). Emitters are sampled as before; no shadow ray is traced.
+  nothing). Emitters are sampled as before; no shadow ray is traced;
+* ``one-sample-background`` (:mod:`timebound.background`, which looks at
+  the camera too): pixels whose samples can reach only pixels that see
+  nothing but a constant background (none, or a ``constant`` environment)
+  take their first sample only; the later passes skip them.
 
 The random numbers those steps would have drawn are still drawn, so that a
-specialised render traces the same paths as a general one.
+specialised render traces the same paths as a general one. (Where waves
+group rays differently, as with ``one-sample-background``, Embree may turn a
+ray that grazes a mesh's edge the other way: a few paths differ, as between
+two renders with different wave sizes.)
 """
 
 from __future__ import annotations

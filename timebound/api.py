@@ -179,7 +179,9 @@ def warmup(scene, **options) -> Report:
     capacity = options.get("pool_capacity", RenderOptions().pool_capacity)
     film = scene.sensors()[0].film()
     pixels = int(film.crop_size()[0]) * int(film.crop_size()[1])
-    spp = max(1, -(-capacity // pixels))
+    # (two samples at least: pixels that see only the background take one,
+    # which is another kernel where the policy looks pixels up by rank)
+    spp = max(2, -(-capacity // pixels))
     # Full in-place waves and the subset waves of the tail, then waves
     # chosen by the policy's priority; these compile and fault in memory, so
     # the cost model starts afresh for two renders under deadlines, whose

@@ -74,11 +74,14 @@ class WavePlan:
 class Planner:
     def __init__(self, scene_key, shadows: str, capacity: int, largest_wave: int,
                  deadline: float, whole_paths: bool = False, pixels: int = 1,
-                 reconstruction="fill", features: bool = False):
+                 reconstruction="fill", features: bool = False, later_pass: int | None = None):
         self.key, self.capacity, self.largest_wave = scene_key, capacity, largest_wave
         self.has_deadline = deadline != math.inf
         self.whole_paths = whole_paths
+        # The first pass takes every pixel; a later one only those planned
+        # more than one sample (Policy.later_pass).
         self.pixels = pixels
+        self.later_pass = pixels if later_pass is None else later_pass
         # Waves that also record the features for reconstruction are other
         # kernels, with costs of their own.
         self._suffix = "+features" if features else ""
@@ -176,7 +179,9 @@ class Planner:
         left to develop; nothing stays in flight, so nothing to drain. A wave
         of more than a pass ends on a pass boundary, so that the waves after
         it cover whole passes, which the pool traces pixel by pixel (about a
-        third faster than samples of scattered pixels)."""
+        third faster than samples of scattered pixels); where the later
+        passes are smaller than the first (pixels planned one sample), the
+        first pass ends a wave of its own."""
         lanes = min(remaining, self.largest_wave)
         if self.has_deadline:
             m = self.paths
@@ -194,8 +199,10 @@ class Planner:
             if lanes < MIN_WAVE and not (lanes == remaining and lanes >= 2):
                 return WavePlan("paths", 0, 0)
         end = next_rank + lanes
-        if lanes < remaining and lanes > self.pixels and end % self.pixels:
-            lanes -= end % self.pixels
+        if next_rank < self.pixels < end and self.later_pass < self.pixels:
+            lanes = self.pixels - next_rank     # passes of two sizes: end the first
+        elif lanes < remaining and end > self.pixels and lanes > self.later_pass > 0:
+            lanes -= (end - self.pixels) % self.later_pass
         return WavePlan("paths", lanes, lanes)
 
     def _in_place_cost(self) -> float:

@@ -79,7 +79,8 @@ class Policy:
         keep = order[~np.asarray(single, bool).ravel()[order]]
         self.later_pass = len(keep)
         self.planned = self.pixel_count + (self.spp - 1) * len(keep)
-        self._order = _table(keep)
+        # (a table of one where no pixel takes a second sample: no rank reads it)
+        self._order = _table(keep if len(keep) else [0])
         self._later_pixels = dr.opaque(mi.UInt32, max(len(keep), 1))
 
     def _pixel_at(self, i: mi.UInt32) -> mi.UInt32:
@@ -351,6 +352,13 @@ def _lookup(table: mi.UInt32 | None, i: mi.UInt32, active) -> mi.UInt32:
 BUILTIN_POLICIES = {cls.name: cls for cls in
                     (WeightPolicy, PathsPolicy, ScanlinePolicy, RandomPolicy, ZOrderPolicy,
                      ObjectPolicy, DeadlinePolicy, AdaptivePolicy)}
+
+
+def plans_single_samples(policy: Policy) -> bool:
+    """Whether a policy maps ranks to samples as the built-in ones do, so
+    that :meth:`Policy.plan_single_samples` changes its plan (a policy with
+    a ``camera_sample`` of its own keeps every sample)."""
+    return type(policy).camera_sample in (Policy.camera_sample, PixelMajor.camera_sample)
 
 
 def resolve_policy(policy) -> Policy:

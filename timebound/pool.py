@@ -155,16 +155,19 @@ class Pool:
         return self._finish(stages, out, counts, finished, lanes=lanes,
                             n_new=lanes - n_existing, n_bounce=n_existing)
 
-    def trace_whole_paths(self, stages, lanes: int, next_rank: int, pixels: int) -> WaveResult:
+    def trace_whole_paths(self, stages, lanes: int, next_rank: int, pixels: int,
+                          later_pass: int) -> WaveResult:
         """A wave of ``lanes`` new camera samples traced to the end of their
         paths in one kernel (born, traced and splatted without touching the
-        slots). A wave that covers whole passes takes them pixel by pixel, so
-        that neighbouring lanes trace neighbouring rays and splat to the
+        slots). A wave that covers whole passes of one size (``pixels`` for
+        the first, ``later_pass`` for the others) takes them pixel by pixel,
+        so that neighbouring lanes trace neighbouring rays and splat to the
         same pixel."""
         lane = dr.arange(mi.UInt32, lanes)
-        if next_rank % pixels == 0 and lanes % pixels == 0 and lanes > pixels:
-            passes = dr.opaque(mi.UInt32, lanes // pixels)
-            rank = (lane % passes) * dr.opaque(mi.UInt32, pixels) + lane // passes
+        size, start = (later_pass, next_rank - pixels) if next_rank >= pixels else (pixels, next_rank)
+        if (size == later_pass and start % size == 0 and lanes % size == 0 and lanes > size):
+            passes = dr.opaque(mi.UInt32, lanes // size)
+            rank = (lane % passes) * dr.opaque(mi.UInt32, size) + lane // passes
         else:
             rank = lane
         out, bounces, counts = stages.paths(stages.spawn(rank + dr.opaque(mi.UInt32, next_rank)))

@@ -21,6 +21,7 @@ import mitsuba as mi
 import numpy as np
 
 from .analysis import analyze
+from .background import single_sample_pixels
 from .film import coverage
 from .planner import Planner, costs_of
 from .planner import cost as planner_cost
@@ -30,7 +31,7 @@ from .integrators.records import Records, record_type
 from .integrators.wave import (CameraSetup, WaveSettings, run_wave, spawn_camera_records,
                                splat_paths, trace_paths)
 from .options import RenderOptions
-from .policies import resolve_policy
+from .policies import plans_single_samples, resolve_policy
 from .pool import Pool
 from .report import Report
 
@@ -121,8 +122,7 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
     block = film.create_block()
     width, height = (int(v) for v in film.crop_size())
     spp = options.spp or sensor.sampler().sample_count()
-    total = width * height * spp
-    if total >= 1 << 32:
+    if width * height * spp >= 1 << 32:
         raise ValueError(f"spp: at most {((1 << 32) - 1) // (width * height)} samples per "
                          f"pixel for a {width}x{height} image (camera samples are numbered "
                          f"with 32 bits), got {spp}")
@@ -132,6 +132,12 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
     whitted = options.style == "whitted"
     needs = analyze(scene) if options.specialize or whitted else None
     switches = needs.switches() if options.specialize else []
+    if options.specialize and spp > 1 and plans_single_samples(policy):
+        single = single_sample_pixels(scene, sensor)
+        if single is not None:
+            policy.plan_single_samples(single)
+            switches.append("one-sample-background")
+    total = policy.planned
     settings = WaveSettings(max_depth=options.max_depth, rr_depth=options.rr_depth,
                             hide_emitters=options.hide_emitters,
                             deferred=options.shadows == "deferred",
@@ -162,6 +168,7 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
         policy.stats = stats
     planner = Planner(id(scene), options.shadows, capacity, largest_wave, deadline,
                       whole_paths=getattr(policy, "whole_paths", False), pixels=width * height,
+                      later_pass=policy.later_pass,
                       reconstruction=reconstruct.fallbacks(options.reconstruct, method),
                       features=stats is not None)
 
@@ -189,7 +196,8 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
             kind = plan.kind
             t0 = time.perf_counter()
             if kind == "paths":
-                result = pool.trace_whole_paths(stages, plan.lanes, next_rank, width * height)
+                result = pool.trace_whole_paths(stages, plan.lanes, next_rank, width * height,
+                                                policy.later_pass)
             elif kind == "in_place":
                 result = pool.advance_all(stages, plan.births, next_rank)
             else:
