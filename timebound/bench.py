@@ -446,15 +446,17 @@ def worker(args) -> None:
             dr.sync_thread()
     else:
         def run():
-            timebound.render(scene, spp=args.spp, max_depth=args.max_depth, **options)
+            return timebound.render(scene, spp=args.spp, max_depth=args.max_depth,
+                                    **options).report.specializations
     run()
     times = []
     for _ in range(args.reps):
         t0 = time.perf_counter()
-        run()
+        switches = run()
         times.append(time.perf_counter() - t0)
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    print(json.dumps({"times": times, "peak_rss_mib": peak, "rss_loaded_mib": rss_loaded}))
+    print(json.dumps({"times": times, "peak_rss_mib": peak, "rss_loaded_mib": rss_loaded,
+                      "switches": switches}))
 
 
 def _run_worker(method: str, options: dict, scene: str, spp: int, max_depth: int,
@@ -518,19 +520,21 @@ SPECIALIZE_CASES = (("two-spheres.xml", "paths"), ("two-spheres.xml", "weight"),
 
 
 def specialize(rounds: int, reps: int, progress=print) -> str:
-    import timebound
     lines = ["Complete renders (32 spp, `max_depth` 8) with the switches the analysis "
-             "allows and with `specialize=False`, each in its own process, alternating.", "",
+             "allows (as the renders reported them) and with `specialize=False`, each in "
+             "its own process, alternating.", "",
              "| scene | switches | policy | median time, specialised (s) | general (s) "
              "| speed-up |", "|---|---|---|---|---|---|"]
     for scene, policy in SPECIALIZE_CASES:
-        switches = ", ".join(timebound.analyze(timebound.load(_scene_path(scene))).switches())
         times = {True: [], False: []}
         for r in range(rounds):
             for on in (True, False):
                 progress(f"specialize: {scene}, {policy}, round {r + 1}/{rounds}, {on}")
-                times[on] += _run_worker("timebound", {"policy": policy, "specialize": on},
-                                         scene, 32, 8, reps)["times"]
+                run = _run_worker("timebound", {"policy": policy, "specialize": on},
+                                  scene, 32, 8, reps)
+                times[on] += run["times"]
+                if on:
+                    switches = ", ".join(run["switches"])   # what the renders used
         fast, slow = np.median(times[True]), np.median(times[False])
         lines.append(f"| {scene} | {switches} | {policy} | {fast:.3f} | {slow:.3f} "
                      f"| {slow / fast:.2f} |")
