@@ -91,10 +91,9 @@ def _has(flags, flag) -> bool:
 def analyze(scene: mi.Scene) -> SceneNeeds:
     from .classic import ClassicBSDF
     lobes, classic_terms = set(), set()
-    for shape in scene.shapes():
-        bsdf = shape.bsdf()
-        if bsdf is None:
-            continue
+    # Each BSDF once: the SPD's sphereflake has 7382 shapes and two BSDFs.
+    bsdfs = {id(b): b for b in (shape.bsdf() for shape in scene.shapes()) if b is not None}
+    for bsdf in bsdfs.values():
         if isinstance(bsdf, ClassicBSDF):
             if bsdf.has_ambient:
                 classic_terms.add("ambient")
