@@ -169,6 +169,24 @@ def test_the_planner_reserves_the_reconstruction():
     assert none.reserve_after(0) == 0.0
     fill = Planner("reserve-test", "deferred", 1 << 16, 1 << 16, deadline=1.0, pixels=pixels)
     assert fill.reserve_after(pixels) == 0.0 and fill.reserve_after(0) > 0.0
+    fill.covered = True           # a wide filter spread the first samples over every pixel
+    assert fill.reserve_after(0) == 0.0
+
+
+def test_the_film_is_covered_once_every_pixel_has_weight():
+    from timebound.film import block_covers_film
+    for rfilter, covered in (("box", False), ("gaussian", True)):
+        film = mi.load_dict({"type": "hdrfilm", "width": 8, "height": 6,
+                             "rfilter": {"type": rfilter}})
+        film.prepare([])
+        block = film.create_block()
+        assert not block_covers_film(block, 8, 6)
+        # One sample in every other pixel of every other row: a box filter
+        # leaves the others empty, a Gaussian (radius 2) reaches them all.
+        y, x = np.mgrid[0:6:2, 0:8:2]
+        pos = mi.Point2f(x.ravel() + 0.5, y.ravel() + 0.5)
+        block.put(pos, mi.Color0f(), mi.Color3f(1.0), 1.0, 1.0, True)
+        assert block_covers_film(block, 8, 6) == covered
 
 
 def test_auto_refuses_a_reconstruction_that_moves_the_image_more_than_the_noise(monkeypatch):

@@ -18,6 +18,16 @@ def coverage(weights: np.ndarray) -> np.ndarray:
     return weights > 0
 
 
+def block_covers_film(block, width: int, height: int) -> bool:
+    """Whether every pixel of the film has sample weight in this image block
+    (its last channel, inside the border). A filter wider than a pixel
+    covers the film long before every pixel has a sample of its own."""
+    import drjit as dr
+    border = block.border_size()
+    weight = block.tensor()[border:border + height, border:border + width, -1]
+    return bool(dr.all(weight.array > 0))
+
+
 def _sum2x2(a: np.ndarray) -> np.ndarray:
     """Sums of 2x2 blocks (odd sizes padded with zeros)."""
     h, w = a.shape[:2]

@@ -82,6 +82,8 @@ class Planner:
         # more than one sample (Policy.later_pass).
         self.pixels = pixels
         self.later_pass = pixels if later_pass is None else later_pass
+        #: Set once the film has weight in every pixel: no hole to fill then.
+        self.covered = False
         # Waves that also record the features for reconstruction are other
         # kernels, with costs of their own.
         self._suffix = "+features" if features else ""
@@ -101,9 +103,9 @@ class Planner:
         ``traced`` camera samples were traced: every guided method planned
         (``reconstruction``: a method or a sequence of them, tried in turn),
         and hole filling while the samples may not cover the image (one per
-        pixel)."""
+        pixel) and the film was not seen covered."""
         reserve = sum(model.upper(self.pixels) for model in self.guided)
-        if self.fill is not None and traced < self.pixels:
+        if self.fill is not None and traced < self.pixels and not self.covered:
             reserve += self.fill.upper(self.pixels)
         return reserve
 

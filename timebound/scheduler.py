@@ -22,7 +22,7 @@ import numpy as np
 
 from .analysis import analyze
 from .background import single_sample_pixels
-from .film import coverage
+from .film import block_covers_film, coverage
 from .planner import Planner, costs_of
 from .planner import cost as planner_cost
 from . import reconstruct
@@ -216,6 +216,8 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
             planner.observe(result.camera + result.bounce, result.finished)
             next_rank += result.camera
             _record_wave(report, result, seconds)
+            if planner.has_deadline and not planner.covered and next_rank < width * height:
+                planner.covered = block_covers_film(block, width, height)
             if pending_snapshots and time.perf_counter() - start >= pending_snapshots[0]:
                 t_snap = time.perf_counter()
                 at = t_snap - start
