@@ -54,6 +54,22 @@ def test_specialize_is_a_validated_property():
     assert timebound.load(scene).integrator().options.specialize is False
     with pytest.raises(ValueError, match="specialize"):
         timebound.render(shipped("cornell-box.xml", res=8), specialize="yes")
+    with pytest.raises(ValueError, match="no-occlusion"):
+        timebound.render(shipped("cornell-box.xml", res=8), specialize=["no-ocllusion"])
+
+
+def test_specialize_names_the_switches_it_allows():
+    scene = _ball_in_view()
+    scene["integrator"] = {"type": "timebound", "specialize": "no-emitter-hits, no-occlusion"}
+    scene = timebound.load(scene)
+    assert scene.integrator().options.specialize == ("no-emitter-hits", "no-occlusion")
+    every = timebound.render(scene, spp=4, seed=1, specialize=True)
+    assert every.report.specializations == ["no-emitter-hits", "no-occlusion",
+                                            "one-sample-background"]
+    for allowed in (["one-sample-background"], ("no-occlusion", "no-emitter-hits")):
+        one = timebound.render(scene, spp=4, seed=1, specialize=allowed)
+        assert one.report.specializations == sorted(allowed, key=every.report.specializations.index)
+        assert np.abs(one.image - every.image).max() <= 1e-5 * max(1.0, float(every.image.max()))
 
 
 def _lone(shape: dict, env: bool = False) -> dict:

@@ -37,6 +37,29 @@ import mitsuba as mi
 import numpy as np
 
 
+#: Every switch, in the order the report lists them.
+SWITCHES = ("no-emitter-hits", "no-light-sampling", "no-occlusion", "one-sample-background")
+
+
+def allowed_switches(specialize) -> tuple:
+    """The switches the ``specialize`` option allows: all (True), none
+    (False), or those named (a sequence, or a string of comma-separated
+    names, as an XML property holds it)."""
+    if specialize is True:
+        return SWITCHES
+    if specialize is False:
+        return ()
+    names = specialize.split(",") if isinstance(specialize, str) else specialize
+    try:
+        names = [str(name).strip() for name in names]
+    except TypeError:
+        names = None
+    if names is None or any(name not in SWITCHES for name in names if name):
+        raise ValueError(f"specialize: expected true, false or switches among "
+                         f"{', '.join(SWITCHES)}, got {specialize!r}")
+    return tuple(s for s in SWITCHES if s in names)
+
+
 @dataclass
 class SceneNeeds:
     """A plain description of what a scene contains."""

@@ -23,7 +23,9 @@ class RenderOptions:
     Mitsuba's ``path``. ``wave_size`` is a hint for the largest wave (``None``:
     the whole pool); ``pool_capacity`` bounds the number of ray records alive
     at once, and with it the memory. ``specialize``: let the analysis of the
-    scene turn off work it cannot use (exact; see :mod:`timebound.analysis`).
+    scene turn off work it cannot use (exact; see :mod:`timebound.analysis`):
+    True (every switch), False (none) or the names of the switches allowed
+    (a sequence, or a comma-separated string), so that each can be measured.
     ``style``: ``"path"`` (what Mitsuba's ``path`` converges to) or
     ``"whitted"`` (the classic look: light from the emitters at every hit,
     rays only through mirror and transmission, no diffuse interreflection,
@@ -49,7 +51,7 @@ class RenderOptions:
     policy: object = "paths"
     wave_size: int | None = None
     pool_capacity: int = DEFAULT_POOL_CAPACITY
-    specialize: bool = True
+    specialize: bool | tuple = True
     reconstruct: str = "auto"
     style: str = "path"
     background: tuple | None = None
@@ -64,7 +66,11 @@ class RenderOptions:
         _check_int("seed", self.seed, minimum=0)
         _check_int("max_depth", self.max_depth, minimum=-1)
         _check_int("rr_depth", self.rr_depth, minimum=1)
-        for name in ("hide_emitters", "specialize", "split_delta"):
+        from .analysis import SWITCHES, allowed_switches
+        allowed = allowed_switches(self.specialize)
+        # Every switch or none: a boolean, as given; else the tuple of them.
+        object.__setattr__(self, "specialize", True if allowed == SWITCHES else allowed or False)
+        for name in ("hide_emitters", "split_delta"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name}: expected true or false, got {getattr(self, name)!r}")
         if self.shadows not in SHADOW_MODES:

@@ -20,7 +20,7 @@ import drjit as dr
 import mitsuba as mi
 import numpy as np
 
-from .analysis import analyze
+from .analysis import allowed_switches, analyze
 from .background import single_sample_pixels
 from .film import block_covers_film, coverage
 from .planner import Planner, costs_of
@@ -131,8 +131,9 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
     camera = CameraSetup(sensor, options.seed)
     whitted = options.style == "whitted"
     needs = analyze(scene) if options.specialize or whitted else None
-    switches = needs.switches() if options.specialize else []
-    if options.specialize and spp > 1 and plans_single_samples(policy):
+    allowed = allowed_switches(options.specialize)
+    switches = [name for name in needs.switches() if name in allowed] if allowed else []
+    if "one-sample-background" in allowed and spp > 1 and plans_single_samples(policy):
         single = single_sample_pixels(scene, sensor)
         if single is not None:
             policy.plan_single_samples(single)
