@@ -14,8 +14,9 @@ Studies:
 * ``error``: run time against error: scenes x budgets x methods x seeds, each
   image measured against a converged ``path`` reference; a CSV, a table of
   medians and plots of error against time.
-* ``specialize``: complete renders with and without the scene analysis's
-  switches, on scenes where they apply.
+* ``specialize``: complete renders and renders under a fixed budget with
+  every switch of the scene analysis, every one but each in turn, and none,
+  on scenes where they apply.
 * ``selection``: the cost of choosing the highest-priority half of a pool of
   1M records (the ``weight`` policy), against the wave it feeds.
 * ``load``: reading the SPD's and Tachyon's scene files, reader and scene
@@ -446,17 +447,15 @@ def worker(args) -> None:
             dr.sync_thread()
     else:
         def run():
-            return timebound.render(scene, spp=args.spp, max_depth=args.max_depth,
-                                    **options).report.specializations
+            timebound.render(scene, spp=args.spp, max_depth=args.max_depth, **options)
     run()
     times = []
     for _ in range(args.reps):
         t0 = time.perf_counter()
-        switches = run()
+        run()
         times.append(time.perf_counter() - t0)
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    print(json.dumps({"times": times, "peak_rss_mib": peak, "rss_loaded_mib": rss_loaded,
-                      "switches": switches}))
+    print(json.dumps({"times": times, "peak_rss_mib": peak, "rss_loaded_mib": rss_loaded}))
 
 
 def _run_worker(method: str, options: dict, scene: str, spp: int, max_depth: int,
@@ -517,27 +516,72 @@ def equal_spp(rounds: int, reps: int, scene: str = "cornell-box.xml", spp: int =
 
 SPECIALIZE_CASES = (("two-spheres.xml", "paths"), ("two-spheres.xml", "weight"),
                     ("lone-sphere.xml", "paths"), ("lone-sphere.xml", "weight"))
+#: The fixed budget at which the specialisation study measures the error.
+SPECIALIZE_BUDGET = 0.1
 
 
-def specialize(rounds: int, reps: int, progress=print) -> str:
-    lines = ["Complete renders (32 spp, `max_depth` 8) with the switches the analysis "
-             "allows (as the renders reported them) and with `specialize=False`, each in "
-             "its own process, alternating.", "",
-             "| scene | switches | policy | median time, specialised (s) | general (s) "
-             "| speed-up |", "|---|---|---|---|---|---|"]
+def specialize_worker(args) -> None:
+    """One set of switches in its own process: complete renders timed, then
+    renders under SPECIALIZE_BUDGET scored against the scene's reference."""
+    import timebound
+    from timebound import metrics
+    from timebound.reference import reference
+
+    path = _scene_path(args.scene)
+    scene = timebound.load(path)
+    ref, _ = reference(path, spp=args.ref_spp, max_depth=8)
+    options = {"policy": args.policy, "specialize": json.loads(args.allow), "max_depth": 8}
+    timebound.warmup(scene, **options)
+    times, errors = [], []
+    for rep in range(args.reps):
+        t0 = time.perf_counter()
+        switches = timebound.render(scene, spp=32, seed=rep, **options).report.specializations
+        times.append(time.perf_counter() - t0)
+    for rep in range(args.reps):
+        result = timebound.render(scene, budget=SPECIALIZE_BUDGET, spp=4096, seed=rep,
+                                  reconstruct="fill", **options)
+        errors.append(metrics.relmse(result.image, ref))
+    print(json.dumps({"times": times, "relmse": errors, "switches": switches}))
+
+
+def specialize(rounds: int, reps: int, progress=print, ref_spp: int = 512) -> str:
+    """Each switch measured against the same renders without it: every
+    switch the scene allows, every one but each in turn, and none."""
+    import timebound
+    lines = ["Renders with every switch the analysis allows, with every one but the "
+             "named switch, and with none (`specialize=False`), each set in its own "
+             "process, alternating: the median time of a complete render (32 spp, "
+             f"`max_depth` 8) and the median relMSE at a {SPECIALIZE_BUDGET:g} s budget "
+             f"(against a {ref_spp}-spp `path` reference; holes filled, no other "
+             "reconstruction). A switch's gain is the time (or relMSE) without it over "
+             "the time with every switch.", "",
+             "| scene | policy | switches | median time (s) | gain in time | "
+             f"median relMSE at {SPECIALIZE_BUDGET:g} s | gain in relMSE |",
+             "|---|---|---|---|---|---|---|"]
     for scene, policy in SPECIALIZE_CASES:
-        times = {True: [], False: []}
+        every = timebound.render(timebound.load(_scene_path(scene)), spp=2,
+                                 policy=policy).report.specializations
+        sets = {"all: " + ", ".join(every): True,
+                **{f"all but {name}": [s for s in every if s != name] for name in every},
+                "none": False}
+        runs = {label: {"times": [], "relmse": []} for label in sets}
         for r in range(rounds):
-            for on in (True, False):
-                progress(f"specialize: {scene}, {policy}, round {r + 1}/{rounds}, {on}")
-                run = _run_worker("timebound", {"policy": policy, "specialize": on},
-                                  scene, 32, 8, reps)
-                times[on] += run["times"]
-                if on:
-                    switches = ", ".join(run["switches"])   # what the renders used
-        fast, slow = np.median(times[True]), np.median(times[False])
-        lines.append(f"| {scene} | {switches} | {policy} | {fast:.3f} | {slow:.3f} "
-                     f"| {slow / fast:.2f} |")
+            progress(f"specialize: {scene}, {policy}, round {r + 1}/{rounds}")
+            for label, allow in sets.items():
+                cmd = [sys.executable, "-m", "timebound.bench", "_specialize", "--scene", scene,
+                       "--policy", policy, "--allow", json.dumps(allow or False),
+                       "--reps", str(reps), "--ref-spp", str(ref_spp)]
+                out = subprocess.run(cmd, check=True, capture_output=True, text=True, cwd=ROOT)
+                run = json.loads(out.stdout.strip().splitlines()[-1])
+                for key in ("times", "relmse"):
+                    runs[label][key] += run[key]
+        base = {key: np.median(values) for key, values in next(iter(runs.values())).items()}
+        for label, run in runs.items():
+            t, e = np.median(run["times"]), np.median(run["relmse"])
+            gain = "" if label.startswith("all:") else f"{t / base['times']:.2f}"
+            error_gain = "" if label.startswith("all:") else f"{e / base['relmse']:.2f}"
+            lines.append(f"| {scene} | {policy} | {label} | {t:.3f} | {gain} | {e:.4f} "
+                         f"| {error_gain} |")
     return "\n".join(lines)
 
 
@@ -609,6 +653,8 @@ WORKERS = {
     "_worker": (worker, (("--method", str), ("--options", str), ("--scene", str),
                          ("--spp", int), ("--max-depth", int), ("--reps", int))),
     "_deadline": (deadline_worker, (("--scene", str), ("--reps", int))),
+    "_specialize": (specialize_worker, (("--scene", str), ("--policy", str), ("--allow", str),
+                                        ("--reps", int), ("--ref-spp", int))),
     "_error": (error_worker, (("--method", str), ("--seeds", int), ("--ref-spp", int))),
     "_profile": (profile_worker, (("--scene", str), ("--spp", int), ("--max-depth", int))),
 }
@@ -617,7 +663,7 @@ WORKERS = {
 #: Progress steps of each study (calls of its ``progress``), by rounds.
 STEPS = {"equal-spp": lambda rounds: rounds * len(EQUAL_SPP_METHODS),
          "profile": lambda rounds: 1,
-         "specialize": lambda rounds: rounds * 2 * len(SPECIALIZE_CASES),
+         "specialize": lambda rounds: rounds * len(SPECIALIZE_CASES),
          "selection": lambda rounds: 1,
          "load": lambda rounds: len(LOAD_FILES),
          "accumulation": lambda rounds: len(accumulation.RATIOS),
