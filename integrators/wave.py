@@ -384,10 +384,9 @@ def trace_paths(scene: mi.Scene, rec: Records, settings: WaveSettings, stats=Non
     immediate = dataclasses.replace(settings, deferred=False)
     n = dr.width(rec.alive)
     bounces, counts = dr.zeros(mi.UInt32, n), dr.zeros(mi.Vector4u, n)
-    # A loop variable that enters as a literal is presumed to stay one; in a
-    # scene that cannot light a path (no emitter, no shape) the radiance does,
-    # until Dr.Jit re-records the loop and finds it does not. Entering it as
-    # an array in memory avoids that.
+    # The radiance enters as an array in memory, not a literal: a loop that
+    # optimises its literals presumes they stay so, which in a scene that
+    # cannot light a path (no emitter, no shape) the radiance does.
     rec.L = mi.Color3f(rec.L)
     dr.make_opaque(rec.L)
 
@@ -396,9 +395,13 @@ def trace_paths(scene: mi.Scene, rec: Records, settings: WaveSettings, stats=Non
         rec, wave_counts, _ = run_wave(scene, rec, immediate, stats)
         return rec, bounces, counts + wave_counts
 
-    rec, bounces, counts = dr.while_loop((rec, bounces, counts),
-                                         lambda rec, b, c: rec.alive, body,
-                                         label="timebound.trace_paths")
+    # Recorded once: with OptimizeLoops Dr.Jit records the body twice (to
+    # find the state that does not change), which doubles the Python side of
+    # every wave (1.3 ms of 9 on a Tachyon scene) and gains nothing here.
+    with dr.scoped_set_flag(dr.JitFlag.OptimizeLoops, False):
+        rec, bounces, counts = dr.while_loop((rec, bounces, counts),
+                                             lambda rec, b, c: rec.alive, body,
+                                             label="timebound.trace_paths")
     return rec, bounces, counts
 
 
