@@ -38,9 +38,11 @@ METHODS = ("auto", "none", "fill", "filter", "oidn")
 GUIDED = ("filter", "oidn")
 #: ``auto`` plans OIDN only when its predicted cost is at most this share of
 #: the budget, and the filter when its cost is at most FILTER_SHARE: the rest
-#: is for rays.
+#: is for rays. (At 30%, the filter was refused where it paid most: on
+#: the 128x128 Cornell box at 20 ms it costs 5-6 ms and gives a fifth of the
+#: error of the samples that time would trace instead.)
 OIDN_SHARE = 0.3
-FILTER_SHARE = 0.3
+FILTER_SHARE = 0.5
 #: ... and OIDN only when the rest of the budget is predicted to trace this
 #: many samples a pixel (on sparser input it paints blotches).
 OIDN_MIN_SPP = 2
