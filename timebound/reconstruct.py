@@ -44,8 +44,11 @@ GUIDED = ("filter", "oidn")
 OIDN_SHARE = 0.3
 FILTER_SHARE = 0.5
 #: ... and OIDN only when the rest of the budget is predicted to trace this
-#: many samples a pixel (on sparser input it paints blotches).
+#: many samples a pixel (on sparser input it paints blotches), the filter
+#: only when it is predicted to trace FILTER_MIN_SPP (at 4% of the pixels
+#: traced it smears them over the holes: 10x the error of filling them).
 OIDN_MIN_SPP = 2
+FILTER_MIN_SPP = 0.5
 #: ``auto`` skips a guided method when the raw image's estimated relMSE is
 #: below this: the noise left is smaller than the bias a filter adds.
 NOISE_FLOOR = 2e-4
@@ -103,10 +106,13 @@ def plan(requested: str, budget: float | None, pixels: int, costs) -> tuple[str,
     else:
         return "oidn", (f"OIDN's predicted {oidn_cost * 1e3:.1f} ms fit {OIDN_SHARE:.0%} of "
                         f"the budget, with time for {OIDN_MIN_SPP}+ samples a pixel")
-    if filter_cost <= FILTER_SHARE * budget:
-        return "filter", (f"the filter's predicted {filter_cost * 1e3:.1f} ms fit "
-                          f"{FILTER_SHARE:.0%} of the budget; {why_not}")
-    return "fill", f"not even the filter's {filter_cost * 1e3:.1f} ms fit; {why_not}"
+    if filter_cost > FILTER_SHARE * budget:
+        return "fill", f"not even the filter's {filter_cost * 1e3:.1f} ms fit; {why_not}"
+    if costs("paths").lanes_within(budget - filter_cost) < FILTER_MIN_SPP * pixels:
+        return "fill", (f"the time left after the filter's {filter_cost * 1e3:.1f} ms would "
+                        f"not trace {FILTER_MIN_SPP:g} samples a pixel; {why_not}")
+    return "filter", (f"the filter's predicted {filter_cost * 1e3:.1f} ms fit "
+                      f"{FILTER_SHARE:.0%} of the budget; {why_not}")
 
 
 def film_kernel(rfilter) -> np.ndarray | None:
