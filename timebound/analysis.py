@@ -114,8 +114,9 @@ def _has(flags, flag) -> bool:
 def analyze(scene: mi.Scene) -> SceneNeeds:
     from .classic import ClassicBSDF
     lobes, classic_terms = set(), set()
+    shapes = scene.shapes()
     # Each BSDF once: the SPD's sphereflake has 7382 shapes and two BSDFs.
-    bsdfs = {id(b): b for b in (shape.bsdf() for shape in scene.shapes()) if b is not None}
+    bsdfs = {id(b): b for b in (shape.bsdf() for shape in shapes) if b is not None}
     for bsdf in bsdfs.values():
         if isinstance(bsdf, ClassicBSDF):
             if bsdf.has_ambient:
@@ -148,7 +149,6 @@ def analyze(scene: mi.Scene) -> SceneNeeds:
         emitters[kind] = emitters.get(kind, 0) + 1
         hittable |= kind in ("area", "environment", "other")
     box = scene.bbox()
-    shapes = scene.shapes()
     occlusion = len(shapes) != 1 or not _cannot_shadow_itself(shapes[0])
     return SceneNeeds(shapes=len(shapes), lights=len(scene.emitters()),
                       lobes=sorted(lobes), classic_terms=sorted(classic_terms),
@@ -210,13 +210,18 @@ def _normals_point_out(shape, centre) -> bool:
     return bool(np.all(np.einsum("ki,ki->i", np.array(ps.n), outward) > 0))
 
 
+def vertex_positions(shape) -> np.ndarray:
+    """A mesh's vertex positions (V x 3, float64)."""
+    return np.asarray(shape.vertex_positions_buffer(), np.float64).reshape(-1, 3)
+
+
 def _mesh_arrays(shape):
     """Vertex positions, vertex normals (or None) and faces of a mesh; None
     where the mesh does not expose them."""
     params = mi.traverse(shape)
     if "vertex_positions" not in params or "faces" not in params:
         return None
-    points = np.array(params["vertex_positions"], np.float64).reshape(-1, 3)
+    points = vertex_positions(shape)
     faces = np.array(params["faces"], np.int64).reshape(-1, 3)
     normals = None
     if shape.has_vertex_normals():

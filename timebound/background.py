@@ -24,6 +24,8 @@ import drjit as dr
 import mitsuba as mi
 import numpy as np
 
+from .analysis import vertex_positions
+
 #: Shapes tested one by one, at most (the test costs a pass over the tiles
 #: per shape); a scene with more keeps every sample.
 MAX_BOUNDS = 64
@@ -120,7 +122,7 @@ def _bounds(scene):
         if shape.is_mesh():
             if shape.vertex_count() == 0:
                 continue
-            points = np.asarray(shape.vertex_positions_buffer(), np.float64).reshape(-1, 3)
+            points = vertex_positions(shape)
             lo.append(points.min(axis=0))
             hi.append(points.max(axis=0))
         elif shape.class_name() in ANALYTIC:
