@@ -74,14 +74,19 @@ class Policy:
         (:mod:`timebound.background`). Called after :meth:`prepare`, before
         the first wave. Every pixel keeps its first sample in the first pass;
         the later passes skip these pixels."""
-        order = (np.arange(self.pixel_count) if self._later_order is None
-                 else np.asarray(self._later_order))
+        order = self._visiting_order()
         keep = order[~np.asarray(single, bool).ravel()[order]]
         self.later_pass = len(keep)
         self.planned = self.pixel_count + (self.spp - 1) * len(keep)
         # (a table of one where no pixel takes a second sample: no rank reads it)
         self._order = _table(keep if len(keep) else [0])
         self._later_pixels = dr.opaque(mi.UInt32, max(len(keep), 1))
+
+    def _visiting_order(self) -> np.ndarray:
+        """The pixels of :meth:`pixel_order` as an array (raster for None)."""
+        if self._later_order is None:
+            return np.arange(self.pixel_count)
+        return np.asarray(self._later_order)
 
     def _pixel_at(self, i: mi.UInt32) -> mi.UInt32:
         return i if self._order is None else dr.gather(mi.UInt32, self._order, i)
@@ -123,8 +128,7 @@ class PixelMajor(Policy):
         self._ends = None
 
     def plan_single_samples(self, single):
-        order = (np.arange(self.pixel_count) if self._later_order is None
-                 else np.asarray(self._later_order))
+        order = self._visiting_order()
         counts = np.where(np.asarray(single, bool).ravel()[order], 1, self.spp)
         ends = np.cumsum(counts, dtype=np.int64)
         self.planned = int(ends[-1])
