@@ -535,13 +535,13 @@ def specialize_worker(args) -> None:
     times, errors = [], []
     for rep in range(args.reps):
         t0 = time.perf_counter()
-        switches = timebound.render(scene, spp=32, seed=rep, **options).report.specializations
+        timebound.render(scene, spp=32, seed=rep, **options)
         times.append(time.perf_counter() - t0)
     for rep in range(args.reps):
         result = timebound.render(scene, budget=SPECIALIZE_BUDGET, spp=4096, seed=rep,
                                   reconstruct="fill", **options)
         errors.append(metrics.relmse(result.image, ref))
-    print(json.dumps({"times": times, "relmse": errors, "switches": switches}))
+    print(json.dumps({"times": times, "relmse": errors}))
 
 
 def specialize(rounds: int, reps: int, progress=print, ref_spp: int = 512) -> str:
