@@ -72,6 +72,20 @@ class WaveSettings:
     #: Whether a shadow ray can be blocked at all (analysis: ``no-occlusion``
     #: turns it off, and with it every shadow ray).
     occlusion: bool = True
+    #: Whether light sampling needs its MIS weight (``no-light-mis``: only
+    #: delta lights, whose weight is 1).
+    light_mis: bool = True
+    #: The scene's lobes (``no-mixed-lobes``): "smooth" (every lobe), "delta"
+    #: (none smooth) or "mixed" (found per vertex from the flags).
+    lobes: str = "mixed"
+    #: Whether a ray can be refracted (``no-transmission``: the relative
+    #: index of refraction stays 1).
+    refraction: bool = True
+
+    @property
+    def samples_lights(self) -> bool:
+        """Whether a vertex may sample an emitter (no smooth lobe, none may)."""
+        return self.sample_emitters and self.lobes != "delta"
     #: Deferred light joins the radiance at once and is subtracted when its
     #: shadow ray is blocked, instead of waiting apart (:func:`settle_shadow`);
     #: only for the accumulation study, which measures what it loses.
@@ -185,7 +199,7 @@ def run_wave(scene: mi.Scene, rec: Records, settings: WaveSettings, stats=None):
     pending = rec.s_pending
 
     # ---- 1. Deferred shadow ray of the previous vertex --------------------
-    if settings.deferred and settings.sample_emitters and settings.occlusion:
+    if settings.deferred and settings.samples_lights and settings.occlusion:
         L = settle_shadow(scene, rec, L, settings)
     shadows = mi.UInt32(pending)
 
@@ -205,10 +219,17 @@ def run_wave(scene: mi.Scene, rec: Records, settings: WaveSettings, stats=None):
         prev_si = dr.zeros(mi.Interaction3f)
         prev_si.p = prev_p
         ds = mi.DirectionSample3f(scene, si, prev_si)
-        em_pdf = scene.pdf_emitter_direction(prev_si, ds, shade & ~prev_delta)
-        em_pdf = dr.select(prev_delta, 0.0, em_pdf)
         emitted = ds.emitter.eval(si, shade & (prev_pdf > 0))
-        L[shade] = dr.fma(beta, emitted * mis_weight(prev_pdf, em_pdf), L)
+        if settings.lobes == "delta":
+            # Every vertex so far was a delta bounce (or the camera), which
+            # light sampling cannot reach: the MIS weight is 1.
+            L[shade] = dr.fma(beta, emitted, L)
+        else:
+            # With smooth lobes only, the camera ray is the one delta vertex.
+            came_by_delta = (depth == 0) if settings.lobes == "smooth" else prev_delta
+            em_pdf = scene.pdf_emitter_direction(prev_si, ds, shade & ~came_by_delta)
+            em_pdf = dr.select(came_by_delta, 0.0, em_pdf)
+            L[shade] = dr.fma(beta, emitted * mis_weight(prev_pdf, em_pdf), L)
 
     if settings.background is not None:
         missed = shade & ~si.is_valid()
@@ -228,8 +249,10 @@ def run_wave(scene: mi.Scene, rec: Records, settings: WaveSettings, stats=None):
     if stats is not None:
         stats.add_primary(pos, si, bsdf, alive & (depth == 0) & ~skip)
     em_sample = mi.Point2f(rng.next_float32(), rng.next_float32())  # drawn either way
-    if settings.sample_emitters:
-        active_em = active_next & mi.has_flag(bsdf.flags(), mi.BSDFFlags.Smooth)
+    if settings.samples_lights:
+        active_em = mi.Bool(active_next)
+        if settings.lobes == "mixed":
+            active_em &= mi.has_flag(bsdf.flags(), mi.BSDFFlags.Smooth)
         ds_em, em_weight = scene.sample_emitter_direction(si, em_sample, False, active_em)
         active_em &= ds_em.pdf != 0.0
         wo = si.to_local(ds_em.d)
@@ -258,8 +281,8 @@ def run_wave(scene: mi.Scene, rec: Records, settings: WaveSettings, stats=None):
     else:
         bsdf_val, bsdf_pdf, bs, bsdf_weight = bsdf.eval_pdf_sample(
             ctx, si, wo, sample_1, sample_2, active_next)
-    if settings.sample_emitters:
-        if settings.whitted:
+    if settings.samples_lights:
+        if settings.whitted or not settings.light_mis:
             mis_em = mi.Float(1.0)
         else:
             mis_em = dr.select(ds_em.delta, 1.0, mis_weight(ds_em.pdf, bsdf_pdf))
@@ -269,11 +292,17 @@ def run_wave(scene: mi.Scene, rec: Records, settings: WaveSettings, stats=None):
     # ---- 3. BSDF sampling, Russian roulette -------------------------------
     next_ray = si.spawn_ray(si.to_world(bs.wo))
     beta_next = beta * bsdf_weight
-    eta_next = eta * bs.eta
-    valid |= shade & si.is_valid() & ~mi.has_flag(bs.sampled_type, mi.BSDFFlags.Null)
+    eta_next = eta * bs.eta if settings.refraction else eta
+    if settings.lobes == "smooth":
+        valid |= shade & si.is_valid()
+    else:
+        valid |= shade & si.is_valid() & ~mi.has_flag(bs.sampled_type, mi.BSDFFlags.Null)
     depth_next = dr.select(shade & si.is_valid(), depth + 1, depth)
     throughput_max = dr.max(beta_next)
-    rr_prob = dr.minimum(throughput_max * dr.square(eta_next), 0.95)
+    if settings.refraction:
+        rr_prob = dr.minimum(throughput_max * dr.square(eta_next), 0.95)
+    else:
+        rr_prob = dr.minimum(throughput_max, 0.95)
     rr_active = depth_next >= settings.rr_depth
     rr_continue = rng.next_float32() < rr_prob
     beta_next[rr_active] = beta_next * dr.rcp(rr_prob)
@@ -288,7 +317,7 @@ def run_wave(scene: mi.Scene, rec: Records, settings: WaveSettings, stats=None):
         continues &= ~weak
 
     # ---- 2b/4. Shadow ray now or later ------------------------------------
-    if settings.sample_emitters:
+    if settings.samples_lights:
         defer = settings.deferred and settings.occlusion
         test_now = active_em & (~continues if defer else mi.Bool(True))
         # The light that joins L now: what a shadow ray tested now lets
@@ -337,14 +366,16 @@ def run_wave(scene: mi.Scene, rec: Records, settings: WaveSettings, stats=None):
         d=dr.select(skip, d, next_ray.d),
         beta=dr.select(skip, beta, beta_next),
         L=L,
-        eta=dr.select(skip, eta, eta_next),
+        eta=dr.select(skip, eta, eta_next) if settings.refraction else eta,
         depth=depth_next,
         pos=pos,
         rank=rank,
         prev_p=dr.select(skip, prev_p, si.p),
         prev_pdf=dr.select(skip, prev_pdf, bs.pdf),
-        prev_delta=dr.select(skip, prev_delta,
-                             mi.has_flag(bs.sampled_type, mi.BSDFFlags.Delta)),
+        # Known from the scene where its lobes are all of one kind: passed
+        # through untouched, neither read nor written.
+        prev_delta=(prev_delta if settings.lobes != "mixed" else dr.select(
+            skip, prev_delta, mi.has_flag(bs.sampled_type, mi.BSDFFlags.Delta))),
         valid=valid,
         rng_state=rng.state,
         rng_inc=rng.inc,

@@ -6,7 +6,7 @@ import pytest
 import mitsuba as mi
 import timebound
 
-from conftest import mirror_glass_scene, shipped
+from conftest import compare_means, mirror_glass_scene, per_seed_means, shipped
 
 
 def test_analysis_describes_the_scene():
@@ -14,9 +14,10 @@ def test_analysis_describes_the_scene():
     assert needs.environment and needs.emitters_hittable
     assert needs.emitters == {"environment": 1, "delta-direction": 1}
     assert "smooth" in needs.lobes and needs.lights == 2 and needs.scale > 1
-    assert needs.switches() == [] and "environment: yes" in str(needs)
+    assert needs.switches() == ["no-transmission"] and "environment: yes" in str(needs)
     cornell = timebound.analyze(shipped("cornell-box.xml", res=8))
-    assert cornell.emitters == {"area": 1} and cornell.switches() == []
+    assert cornell.emitters == {"area": 1} and cornell.lobe_kind == "smooth"
+    assert cornell.switches() == ["no-mixed-lobes", "no-transmission"]
 
 
 def _mirrors_only(res=16) -> dict:
@@ -25,27 +26,93 @@ def _mirrors_only(res=16) -> dict:
     return scene
 
 
+def _with_lamp(scene: dict, bsdf: str = "diffuse") -> dict:
+    """The scene with an area light above it (a surface of this BSDF)."""
+    scene["lamp"] = {"type": "rectangle", "bsdf": {"type": bsdf},
+                     "to_world": mi.ScalarTransform4f().translate([0, 3, 0])
+                     .rotate([1, 0, 0], 90).scale(0.8),
+                     "emitter": {"type": "area", "radiance": {"type": "rgb", "value": 6}}}
+    return scene
+
+
+#: Scenes, each with the switches it allows (SWITCHES order).
+SWITCH_CASES = [
+    ("point lights, mixed lobes, glass", lambda: mi.load_dict(mirror_glass_scene()),
+     ["no-emitter-hits", "no-light-mis"]),
+    ("point lights, delta lobes only", lambda: mi.load_dict(_mirrors_only()),
+     ["no-emitter-hits", "no-light-sampling", "no-mixed-lobes"]),
+    ("area light, delta lobes only",
+     lambda: mi.load_dict(_with_lamp(_mirrors_only(), bsdf="null")),
+     ["no-light-sampling", "no-mixed-lobes"]),
+    ("area light, smooth lobes only, no transmission", lambda: shipped("cornell-box.xml", res=16),
+     ["no-mixed-lobes", "no-transmission"]),
+    ("point lights, one diffuse sphere", lambda: shipped("lone-sphere.xml", res=16),
+     ["no-emitter-hits", "no-light-mis", "no-mixed-lobes", "no-transmission", "no-occlusion"]),
+]
+
+
 @pytest.mark.parametrize("policy", ["paths", "weight"])
-@pytest.mark.parametrize("make,switches", [
-    (lambda: mi.load_dict(mirror_glass_scene()), ["no-emitter-hits"]),
-    (lambda: mi.load_dict(_mirrors_only()), ["no-emitter-hits", "no-light-sampling"]),
-])
-def test_each_switch_renders_the_same_image(make, switches, policy):
+@pytest.mark.parametrize("case,make,switches", SWITCH_CASES, ids=[c[0] for c in SWITCH_CASES])
+def test_each_switch_renders_the_same_image(case, make, switches, policy):
     scene = make()
     assert timebound.analyze(scene).switches() == switches
-    fast = timebound.render(scene, spp=8, seed=4, policy=policy)
-    slow = timebound.render(scene, spp=8, seed=4, policy=policy, specialize=False)
+    # spp 1: the background switch (which needs spp > 1) stays out of it.
+    fast = timebound.render(scene, spp=1, seed=4, policy=policy)
+    slow = timebound.render(scene, spp=1, seed=4, policy=policy, specialize=False)
     assert fast.report.specializations == switches and slow.report.specializations == []
     assert np.abs(fast.image - slow.image).max() <= 1e-5 * max(1.0, float(slow.image.max()))
-    if "no-light-sampling" in switches:
-        assert fast.report.rays["shadow"] == 0 and slow.report.rays["shadow"] == 0
+    assert fast.report.largest_kernel < slow.report.largest_kernel
+    if {"no-light-sampling", "no-occlusion"} & set(switches):
+        assert fast.report.rays["shadow"] == 0
     else:
         assert fast.report.rays["shadow"] == slow.report.rays["shadow"] > 0
 
 
+@pytest.mark.parametrize("case,make,switches", SWITCH_CASES, ids=[c[0] for c in SWITCH_CASES])
+def test_each_switch_alone_shrinks_the_kernel_and_keeps_the_image(case, make, switches):
+    """Every switch takes something out of the wave's kernel (counted in IR
+    operations), and the image stays what the general kernel renders."""
+    scene = make()
+    slow = timebound.render(scene, spp=1, seed=2, specialize=False)
+    for switch in switches:
+        one = timebound.render(scene, spp=1, seed=2, specialize=[switch])
+        assert one.report.specializations == [switch]
+        assert one.report.largest_kernel < slow.report.largest_kernel, switch
+        assert np.abs(one.image - slow.image).max() <= 1e-5 * max(1.0, float(slow.image.max()))
+
+
 def test_scenes_that_need_everything_get_no_switch():
-    result = timebound.render(shipped("cornell-box.xml", res=8), spp=1)
+    """Mixed lobes, glass, point lights and an area light that can be hit,
+    and shapes that shadow each other."""
+    scene = mi.load_dict(_with_lamp(mirror_glass_scene(8)))
+    assert timebound.analyze(scene).switches() == []
+    result = timebound.render(scene, spp=2)
     assert result.report.specializations == []
+
+
+def test_without_transmission_a_split_render_keeps_no_branch_slot():
+    """``split_delta`` only splits where a transmitted child exists: in a
+    scene with mirrors but nothing to pass through, the records keep no
+    branch slot, and the image converges to the same one."""
+    from timebound.integrators.records import SLOT_BYTES
+    glass = mi.load_dict(mirror_glass_scene(12))
+    assert timebound.render(glass, spp=1, split_delta=True).report.record_bytes > SLOT_BYTES
+    scene_dict = mirror_glass_scene(12)
+    del scene_dict["glass"]
+    scene_dict["floor"]["bsdf"] = {"type": "plastic"}   # delta reflection and diffuse
+    scene = mi.load_dict(scene_dict)
+    assert "no-transmission" in timebound.analyze(scene).switches()
+    fast = timebound.render(scene, spp=1, split_delta=True, policy="weight")
+    assert fast.report.record_bytes == SLOT_BYTES and fast.report.split_delta
+    assert "no-transmission" in fast.report.specializations
+    seeds = range(8)
+    ours = per_seed_means(lambda s: timebound.render(scene, spp=16, seed=s, split_delta=True,
+                                                     reconstruct="none").image, seeds)
+    theirs = per_seed_means(lambda s: timebound.render(
+        scene, spp=16, seed=100 + s, split_delta=True, specialize=False,
+        reconstruct="none").image, seeds)
+    same, figures = compare_means(ours, theirs)
+    assert same, figures
 
 
 def test_specialize_is_a_validated_property():
@@ -64,7 +131,8 @@ def test_specialize_names_the_switches_it_allows():
     scene = timebound.load(scene)
     assert scene.integrator().options.specialize == ("no-emitter-hits", "no-occlusion")
     every = timebound.render(scene, spp=4, seed=1, specialize=True)
-    assert every.report.specializations == ["no-emitter-hits", "no-occlusion",
+    assert every.report.specializations == ["no-emitter-hits", "no-light-mis", "no-mixed-lobes",
+                                            "no-transmission", "no-occlusion",
                                             "one-sample-background"]
     for allowed in (["one-sample-background"], ("no-occlusion", "no-emitter-hits")):
         one = timebound.render(scene, spp=4, seed=1, specialize=allowed)

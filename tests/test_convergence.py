@@ -28,6 +28,7 @@ CASES = {
     "environment and sun, rgba film, box filter": (lambda: shipped("env-lit.xml", res_x=24,
                                                                     res_y=18), 6),
     "environment map, rough plastic": (lambda: mi.load_dict(envmap_scene()), 6),
+    "metals only, light panel, sky": (lambda: shipped("mirror-room.xml", res=24), 8),
 }
 
 

@@ -11,6 +11,19 @@ image to float precision):
 * ``no-light-sampling``: no lobe that light sampling can reach (every BSDF
   is a perfect mirror, glass or pass-through) or no emitter at all, so no
   emitter is sampled and no shadow ray is traced;
+* ``no-light-mis``: every light is a point, spot or directional one, which
+  BSDF sampling can never hit, so light sampling's MIS weight is 1: the
+  BSDF's pdf for the light's direction is neither computed nor weighed;
+* ``no-mixed-lobes``: every BSDF lobe is smooth, or every one is delta
+  (mirrors, glass, pass-through), so what kind of lobe a vertex has is
+  known before rendering: no flag tests, the record's delta flag is not
+  carried, and where every lobe is delta (a path seen by delta bounces
+  only) an emitter hit needs no MIS at all: no emitter pdf is evaluated;
+* ``no-transmission``: no BSDF lets light through (not even a null
+  pass-through), so no ray is refracted: the relative index of refraction stays 1 (neither updated
+  nor read by Russian roulette), and ``split_delta``, which splits a hit
+  only where a transmitted child exists, keeps no branch slot in the
+  records;
 * ``no-occlusion``: nothing can block a shadow ray where the light it
   carries could be reflected: the scene is one shape that is not an
   emitter, either flat (a segment leaving a plane never meets it again) or
@@ -38,7 +51,10 @@ import numpy as np
 
 
 #: Every switch, in the order the report lists them.
-SWITCHES = ("no-emitter-hits", "no-light-sampling", "no-occlusion", "one-sample-background")
+SWITCHES = ("no-emitter-hits", "no-light-sampling", "no-light-mis", "no-mixed-lobes",
+            "no-transmission", "no-occlusion", "one-sample-background")
+#: Emitter kinds that BSDF sampling can never hit.
+DELTA_EMITTERS = ("delta-position", "delta-direction")
 
 
 def allowed_switches(specialize) -> tuple:
@@ -72,6 +88,9 @@ class SceneNeeds:
     classic_terms: list = field(default_factory=list)
     emitters: dict = field(default_factory=dict)   # kind -> count
     emitters_hittable: bool = False
+    #: Whether any BSDF lets light through the surface (null pass-through
+    #: included: ``split_delta`` takes it for a transmitted child).
+    transmission: bool = False
     #: Whether any shadow ray could be blocked where its light would count.
     occlusion: bool = True
     environment: bool = False
@@ -87,14 +106,28 @@ class SceneNeeds:
     def light_sampling_useful(self) -> bool:
         return self.lights > 0 and "smooth" in self.lobes
 
+    @property
+    def lobe_kind(self) -> str:
+        """"smooth" where every lobe is smooth, "delta" where none is (mirror,
+        glass, pass-through), "mixed" otherwise (or without any BSDF)."""
+        if self.lobes == ["smooth"]:
+            return "smooth"
+        return "delta" if self.lobes and "smooth" not in self.lobes else "mixed"
+
     def switches(self) -> list:
-        """The exact specialisations this scene allows."""
+        """The exact specialisations this scene allows, in SWITCHES order."""
         used = []
         if not self.emitters_hittable:
             used.append("no-emitter-hits")
         if not self.light_sampling_useful:
             used.append("no-light-sampling")
-        elif not self.occlusion:
+        elif all(kind in DELTA_EMITTERS for kind in self.emitters):
+            used.append("no-light-mis")
+        if self.lobe_kind != "mixed":
+            used.append("no-mixed-lobes")
+        if self.lobes and not self.transmission:
+            used.append("no-transmission")
+        if self.light_sampling_useful and not self.occlusion:
             used.append("no-occlusion")
         return used
 
@@ -103,6 +136,7 @@ class SceneNeeds:
         return (f"{self.shapes} shapes, lobes: {', '.join(self.lobes) or 'none'}; emitters: "
                 f"{kinds}; an emitter can be hit: {'yes' if self.emitters_hittable else 'no'}; "
                 f"anything can block a shadow ray: {'yes' if self.occlusion else 'no'}; "
+                f"transmission: {'yes' if self.transmission else 'no'}; "
                 f"environment: {'yes' if self.environment else 'black'}; size "
                 f"{self.scale:.3g}; switches: {', '.join(self.switches()) or 'none'}")
 
@@ -114,6 +148,7 @@ def _has(flags, flag) -> bool:
 def analyze(scene: mi.Scene) -> SceneNeeds:
     from .classic import ClassicBSDF
     lobes, classic_terms = set(), set()
+    transmission = False
     shapes = scene.shapes()
     # Each BSDF once: the SPD's sphereflake has 7382 shapes and two BSDFs.
     bsdfs = {id(b): b for b in (shape.bsdf() for shape in shapes) if b is not None}
@@ -132,6 +167,7 @@ def analyze(scene: mi.Scene) -> SceneNeeds:
             lobes.add("smooth")
         if _has(flags, mi.BSDFFlags.Null):
             lobes.add("null")
+        transmission |= _has(flags, mi.BSDFFlags.Transmission)
     emitters, hittable = {}, False
     for emitter in scene.emitters():
         flags = emitter.flags()
@@ -152,7 +188,8 @@ def analyze(scene: mi.Scene) -> SceneNeeds:
     occlusion = len(shapes) != 1 or not _cannot_shadow_itself(shapes[0])
     return SceneNeeds(shapes=len(shapes), lights=len(scene.emitters()),
                       lobes=sorted(lobes), classic_terms=sorted(classic_terms),
-                      emitters=emitters, emitters_hittable=hittable, occlusion=occlusion,
+                      emitters=emitters, emitters_hittable=hittable,
+                      transmission=transmission, occlusion=occlusion,
                       environment=scene.environment() is not None,
                       bbox_min=tuple(float(v) for v in box.min),
                       bbox_max=tuple(float(v) for v in box.max))

@@ -515,7 +515,8 @@ def equal_spp(rounds: int, reps: int, scene: str = "cornell-box.xml", spp: int =
 
 
 SPECIALIZE_CASES = (("two-spheres.xml", "paths"), ("two-spheres.xml", "weight"),
-                    ("lone-sphere.xml", "paths"), ("lone-sphere.xml", "weight"))
+                    ("lone-sphere.xml", "paths"), ("lone-sphere.xml", "weight"),
+                    ("mirror-room.xml", "paths"), ("mirror-room.xml", "weight"))
 #: The fixed budget at which the specialisation study measures the error.
 SPECIALIZE_BUDGET = 0.1
 
@@ -535,13 +536,13 @@ def specialize_worker(args) -> None:
     times, errors = [], []
     for rep in range(args.reps):
         t0 = time.perf_counter()
-        timebound.render(scene, spp=32, seed=rep, **options)
+        report = timebound.render(scene, spp=32, seed=rep, **options).report
         times.append(time.perf_counter() - t0)
     for rep in range(args.reps):
         result = timebound.render(scene, budget=SPECIALIZE_BUDGET, spp=4096, seed=rep,
                                   reconstruct="fill", **options)
         errors.append(metrics.relmse(result.image, ref))
-    print(json.dumps({"times": times, "relmse": errors}))
+    print(json.dumps({"times": times, "relmse": errors, "kernel": report.largest_kernel}))
 
 
 def specialize(rounds: int, reps: int, progress=print, ref_spp: int = 512) -> str:
@@ -554,17 +555,18 @@ def specialize(rounds: int, reps: int, progress=print, ref_spp: int = 512) -> st
              f"`max_depth` 8) and the median relMSE at a {SPECIALIZE_BUDGET:g} s budget "
              f"(against a {ref_spp}-spp `path` reference; holes filled, no other "
              "reconstruction). A switch's gain is the time (or relMSE) without it over "
-             "the time with every switch.", "",
-             "| scene | policy | switches | median time (s) | gain in time | "
+             "the time with every switch; the kernel is the render's largest, in IR "
+             "operations.", "",
+             "| scene | policy | switches | kernel | median time (s) | gain in time | "
              f"median relMSE at {SPECIALIZE_BUDGET:g} s | gain in relMSE |",
-             "|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|"]
     for scene, policy in SPECIALIZE_CASES:
         every = timebound.render(timebound.load(_scene_path(scene)), spp=2,
                                  policy=policy).report.specializations
         sets = {"all: " + ", ".join(every): True,
                 **{f"all but {name}": [s for s in every if s != name] for name in every},
                 "none": False}
-        runs = {label: {"times": [], "relmse": []} for label in sets}
+        runs = {label: {"times": [], "relmse": [], "kernel": 0} for label in sets}
         for r in range(rounds):
             progress(f"specialize: {scene}, {policy}, round {r + 1}/{rounds}")
             for label, allow in sets.items():
@@ -575,13 +577,14 @@ def specialize(rounds: int, reps: int, progress=print, ref_spp: int = 512) -> st
                 run = json.loads(out.stdout.strip().splitlines()[-1])
                 for key in ("times", "relmse"):
                     runs[label][key] += run[key]
-        base = {key: np.median(values) for key, values in next(iter(runs.values())).items()}
+                runs[label]["kernel"] = run["kernel"]
+        base = {key: np.median(next(iter(runs.values()))[key]) for key in ("times", "relmse")}
         for label, run in runs.items():
             t, e = np.median(run["times"]), np.median(run["relmse"])
             gain = "" if label.startswith("all:") else f"{t / base['times']:.2f}"
             error_gain = "" if label.startswith("all:") else f"{e / base['relmse']:.2f}"
-            lines.append(f"| {scene} | {policy} | {label} | {t:.3f} | {gain} | {e:.4f} "
-                         f"| {error_gain} |")
+            lines.append(f"| {scene} | {policy} | {label} | {run['kernel']} | {t:.3f} | {gain} "
+                         f"| {e:.4f} | {error_gain} |")
     return "\n".join(lines)
 
 

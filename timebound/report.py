@@ -50,6 +50,10 @@ class Report:
     style: str = ""
     split_delta: bool = False
     specializations: list = field(default_factory=list)
+    #: IR operations of the largest kernel the render launched, and bytes of
+    #: one pool slot of its records: what specialisation shrinks.
+    largest_kernel: int = 0
+    record_bytes: int = 0
     cost_model: dict = field(default_factory=dict)
     develop_time: float = 0.0
     #: How the samples became the image (timebound.reconstruct): the method

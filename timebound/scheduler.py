@@ -139,20 +139,25 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
             policy.plan_single_samples(single)
             switches.append("one-sample-background")
     total = policy.planned
+    # Without transmission there is no transmitted child to split off.
+    split_delta = options.split_delta and "no-transmission" not in switches
     settings = WaveSettings(max_depth=options.max_depth, rr_depth=options.rr_depth,
                             hide_emitters=options.hide_emitters,
                             deferred=options.shadows == "deferred",
                             hit_emitters="no-emitter-hits" not in switches,
                             sample_emitters="no-light-sampling" not in switches,
                             occlusion="no-occlusion" not in switches,
+                            light_mis="no-light-mis" not in switches,
+                            lobes=needs.lobe_kind if "no-mixed-lobes" in switches else "mixed",
+                            refraction="no-transmission" not in switches,
                             whitted=whitted,
                             ambient=whitted and "ambient" in needs.classic_terms,
                             background=options.background,
-                            split_delta=options.split_delta, cutoff=options.cutoff,
+                            split_delta=split_delta, cutoff=options.cutoff,
                             filtered_shadows=whitted and "straight-through" in needs.classic_terms)
     capacity = options.pool_capacity
     largest_wave = min(options.wave_size or capacity, capacity)
-    pool = Pool.acquire(capacity, record_type(options.split_delta))
+    pool = Pool.acquire(capacity, record_type(split_delta))
     report = Report(budget=budget, width=width, height=height, spp=spp,
                     samples_planned=total, policy=getattr(policy, "name", type(policy).__name__),
                     shadows=options.shadows, style=options.style,
@@ -264,6 +269,8 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
     report.samples_traced = next_rank
     report.completed = next_rank == total and pool.n_alive == 0
     report.cold = kernels.compiled
+    report.largest_kernel = kernels.largest
+    report.record_bytes = pool.record.slot_bytes()
     report.cost_model = costs_of(id(scene))
     report.elapsed = time.perf_counter() - start
     return RenderOutput(tensor=tensor, report=report, coverage=covered, timeline=snapshots,
@@ -364,19 +371,23 @@ def develop(film: mi.Film, block: mi.ImageBlock, pool: Pool):
 
 class _KernelLog:
     """Tells whether kernels were compiled (not found in a cache), so that
-    compile time neither pollutes the cost model nor goes unreported."""
+    compile time neither pollutes the cost model nor goes unreported, and
+    how large the largest kernel launched was."""
 
     def __enter__(self):
         self._was_on = dr.flag(dr.JitFlag.KernelHistory)
         dr.kernel_history()  # drop older entries
         dr.set_flag(dr.JitFlag.KernelHistory, True)
         self.compiled = False
+        #: IR operations of the largest kernel launched.
+        self.largest = 0
         return self
 
     def compiled_since_last(self) -> bool:
-        fresh = any(e.get("type") == dr.KernelType.JIT and not e.get("cache_hit")
-                    and not e.get("cache_disk") for e in dr.kernel_history())
+        kernels = [e for e in dr.kernel_history() if e.get("type") == dr.KernelType.JIT]
+        fresh = any(not e.get("cache_hit") and not e.get("cache_disk") for e in kernels)
         self.compiled |= fresh
+        self.largest = max([self.largest] + [e.get("operation_count", 0) for e in kernels])
         return fresh
 
     def __exit__(self, *exc):
