@@ -335,9 +335,6 @@ def run_wave(scene: mi.Scene, rec: Records, settings: WaveSettings, stats=None):
         if settings.occlusion:
             shadows += mi.UInt32(test_now)
         new_pending = active_em & ~test_now
-    else:
-        # Nothing is ever pending: the shadow fields pass through untouched.
-        shadow_ray, c, new_pending = mi.Ray3f(rec.s_o, rec.s_d, rec.s_tmax), rec.s_c, pending
 
     finished = alive & ~(continues | skip)
     if settings.split_delta:
@@ -380,17 +377,13 @@ def run_wave(scene: mi.Scene, rec: Records, settings: WaveSettings, stats=None):
         rng_state=rng.state,
         rng_inc=rng.inc,
         alive=continues | skip,
-        s_o=shadow_ray.o,
-        s_d=shadow_ray.d,
-        s_tmax=shadow_ray.maxt,
-        s_c=c,
-        s_pending=new_pending,
+        s_o=rec.s_o, s_d=rec.s_d, s_tmax=rec.s_tmax, s_c=rec.s_c, s_pending=rec.s_pending,
     )
-    if not settings.deferred:
-        # Nothing is ever pending: pass the shadow fields through untouched,
-        # so that a wave in place neither reads nor writes them.
-        out.s_o, out.s_d, out.s_tmax, out.s_c = rec.s_o, rec.s_d, rec.s_tmax, rec.s_c
-        out.s_pending = rec.s_pending
+    if settings.deferred and settings.samples_lights:
+        out.s_o, out.s_d, out.s_tmax = shadow_ray.o, shadow_ray.d, shadow_ray.maxt
+        out.s_c, out.s_pending = c, new_pending
+    # Otherwise nothing is ever pending: the shadow fields pass through
+    # untouched, so that a wave in place neither reads nor writes them.
     if settings.split_delta:
         # A delta child: its MIS state is that of a delta bounce.
         out.o, out.d = dr.select(popped, b_o, out.o), dr.select(popped, b_d, out.d)

@@ -260,3 +260,25 @@ def test_the_background_switch_stays_off_where_samples_could_matter(case):
     result = timebound.render(scene, spp=2, policy=policy)
     assert "one-sample-background" not in result.report.specializations
     assert result.report.samples_planned == 2 * result.report.width * result.report.height
+
+
+@pytest.mark.parametrize("deferred", [True, False])
+@pytest.mark.parametrize("switched", [
+    {}, {"sample_emitters": False}, {"lobes": "delta"}, {"lobes": "smooth"},
+    {"occlusion": False}, {"hit_emitters": False, "light_mis": False, "refraction": False}])
+def test_a_wave_returns_records_as_wide_as_its_lanes(deferred, switched):
+    """A field a switch passes through keeps one entry per lane: a field one
+    entry wide would be written past its end by the pool's next scatter."""
+    import drjit as dr
+    from timebound.integrators.wave import (CameraSetup, WaveSettings, run_wave,
+                                            spawn_camera_records)
+    scene = mi.load_dict(mirror_glass_scene(8))
+    settings = WaveSettings(deferred=deferred, **switched)
+    lanes = 64
+    rank = dr.arange(mi.UInt32, lanes)
+    rec = spawn_camera_records(scene, CameraSetup(scene.sensors()[0], 0), rank, rank * 0,
+                               rank, settings)
+    for _ in range(2):
+        rec, _, _ = run_wave(scene, rec, settings)
+        widths = {name: dr.width(value) for name, value in rec.fields().items()}
+        assert set(widths.values()) == {lanes}, widths
