@@ -222,3 +222,45 @@ def test_estimated_noise_matches_the_error_of_the_raw_image():
     r = timebound.render(scene, spp=32, seed=8, reconstruct="filter")
     measured = metrics.relmse(r.raw[..., :3], ref)
     assert 0.5 < r.report.estimated_relmse / measured < 2.0
+
+
+def test_a_hole_takes_one_side_of_an_edge_not_a_blend():
+    """A bright band (a light) above a dark wall, holes in both and on the
+    edge between them: each hole with three known neighbours or more takes
+    the median one, so a hole on the wall beside the light stays dark;
+    pull-push fills a hole with fewer; known pixels are kept."""
+    h, w = 6, 8
+    image = np.full((h, w, 3), 0.5, np.float32)
+    image[:2] = 20.0                                  # the light
+    known = np.ones((h, w), bool)
+    known[2, 3] = False     # on the wall, under the light: 3 bright, 5 dark neighbours
+    known[1, 5] = False     # in the light: 5 bright, 3 dark neighbours
+    known[5, 0] = known[5, 1] = known[4, 0] = known[4, 1] = False   # a corner: 2 known
+    flat = image.reshape(-1, 3)
+    out = reconstruct.fill_holes(mi.Color3f(flat.T), mi.Bool(known.ravel()), (h, w))
+    assert out[2, 3].tolist() == [0.5] * 3
+    assert out[1, 5].tolist() == [20.0] * 3
+    np.testing.assert_allclose(out[5, 0], 0.5, rtol=1e-5)        # pull-push of dark wall
+    assert (out[known] == image[known]).all()
+
+
+def test_the_filter_fills_the_holes_of_a_half_traced_image_as_well_as_it_filters():
+    """Half the pixels traced (a first wave of the spread order, then
+    Ctrl-C): the holes, filled from the filtered pixels around them, come
+    out within twice the error of the traced pixels, and the whole image
+    below the error of filling the holes of the raw estimate."""
+    from test_budget import _interrupt_after_first_wave
+    scene = shipped("env-lit.xml", res_x=48, res_y=36)
+    ref = timebound.render(scene, spp=256, seed=99, reconstruct="none").image[..., :3]
+    half = 48 * 36 // 2
+    images = {}
+    for method in ("fill", "filter"):
+        result = timebound.render(scene, spp=4, seed=3, reconstruct=method, wave_size=half,
+                                  progress=_interrupt_after_first_wave())
+        assert result.report.samples_traced == half
+        images[method] = result.image[..., :3]
+    own = result.features.samples > 0
+    assert 0.4 < own.mean() < 0.6
+    error = ((images["filter"] - ref) ** 2 / (ref ** 2 + 0.01)).mean(axis=-1)
+    assert np.median(error[~own]) < 2 * np.median(error[own])
+    assert metrics.relmse(images["filter"], ref) < metrics.relmse(images["fill"], ref)

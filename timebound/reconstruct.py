@@ -45,10 +45,13 @@ OIDN_SHARE = 0.3
 FILTER_SHARE = 0.5
 #: ... and OIDN only when the rest of the budget is predicted to trace this
 #: many samples a pixel (on sparser input it paints blotches), the filter
-#: only when it is predicted to trace FILTER_MIN_SPP (at 4% of the pixels
-#: traced it smears them over the holes: 10x the error of filling them).
+#: only when it is predicted to trace FILTER_MIN_SPP: with a tenth of the
+#: pixels traced or more its error is at or below that of filling the holes
+#: (2-6x below from a fifth), with 4% 1.5x above it (measured on the Cornell
+#: box and two-spheres.xml); the margin covers waves that trace less than
+#: predicted.
 OIDN_MIN_SPP = 2
-FILTER_MIN_SPP = 0.5
+FILTER_MIN_SPP = 0.25
 #: ``auto`` skips a guided method when the raw image's estimated relMSE is
 #: below this: the noise left is smaller than the bias a filter adds.
 NOISE_FLOOR = 2e-4
@@ -216,6 +219,11 @@ class Guides:
 
 #: Samples from which a pixel's own variance replaces its neighbourhood's.
 OWN_VARIANCE_SAMPLES = 8
+#: Samples a 3x3 neighbourhood needs for its own variance estimate; with
+#: fewer, the image's typical relative variance (each pixel's capped at
+#: MAX_RELATIVE_VARIANCE, so that a few fireflies do not set it).
+MIN_POOLED_SAMPLES = 4
+MAX_RELATIVE_VARIANCE = 16.0
 
 
 def _prepare(color, primary, moments, width, height, film_share):
@@ -250,6 +258,19 @@ def _prepare(color, primary, moments, width, height, film_share):
     sample_var = dr.maximum(s2 - s1 * s1 * dr.rcp(dr.maximum(s0, 1.0)), 0.0) * dr.rcp(
         dr.maximum(s0 - 1.0, 1.0))
     has = samples > 0
+    # Where the neighbourhood holds too few samples to say anything (the
+    # isolated samples of a sparse first pass), the pixel takes the image's
+    # typical relative variance: counted as noise-free, an isolated sample
+    # would stop the filter at every difference and be kept as it is.
+    pooled = s0 >= MIN_POOLED_SAMPLES
+    y_raw = mi.luminance(mean)
+    relative = dr.minimum(sample_var * dr.rcp(dr.maximum(dr.square(y_raw), 1e-12)),
+                          MAX_RELATIVE_VARIANCE)
+    counted = pooled & has & (y_raw > 0)
+    n_counted = dr.sum(dr.select(counted, 1.0, 0.0))
+    typical = dr.select(n_counted > 0, dr.sum(dr.select(counted, relative, 0.0))
+                        * dr.rcp(dr.maximum(n_counted, 1.0)), 1.0)
+    sample_var = dr.select(pooled, sample_var, typical * dr.square(y_raw))
     var_mean = dr.select(has, sample_var * dr.rcp(dr.maximum(samples, 1.0)), 0.0)
     # Per channel, as relMSE counts error: the noise of a channel taken
     # proportional to its share of the luminance.
@@ -302,16 +323,63 @@ def atrous(guides: Guides) -> np.ndarray:
         dr.eval(c4, v)
     n = dr.width(v)
     filtered = dr.gather(mi.Vector4f, c4, dr.arange(mi.UInt32, n))
-    out = guides.image(mi.Color3f(filtered.x, filtered.y, filtered.z))
-    reached = np.array(filtered.w, dtype=np.float32).reshape(guides.shape)
-    if not (reached > 0).all():
-        out = pull_push(out, reached)
-    # Put the albedo back; where no camera ray hit, that of the neighbours.
-    albedo = guides.image(guides.albedo)
-    sampled = guides.sampled()
-    if not sampled.all():
-        albedo = pull_push(albedo, sampled)
-    return out * albedo
+    # The albedo put back, then the holes filled from the filtered pixels
+    # around them: in radiance, not as a neighbour's irradiance times a
+    # neighbour's albedo (next to a light, whose albedo is about 0, that
+    # product is many times either neighbour).
+    radiance = mi.Color3f(filtered.x, filtered.y, filtered.z) * guides.albedo
+    reached = filtered.w > 0
+    if dr.all(reached):
+        return guides.image(radiance)
+    return fill_holes(radiance, reached, guides.shape)
+
+
+#: Known pixels among its eight neighbours from which a hole takes theirs.
+MIN_KNOWN_NEIGHBOURS = 3
+#: A sorting network for eight values (19 compare-exchanges).
+_SORT8 = ((0, 1), (2, 3), (4, 5), (6, 7), (0, 2), (1, 3), (4, 6), (5, 7), (1, 2), (5, 6),
+          (0, 4), (3, 7), (1, 5), (2, 6), (1, 4), (3, 6), (2, 4), (3, 5), (3, 4))
+
+
+def fill_holes(rgb: mi.Color3f, known: mi.Bool, shape: tuple) -> np.ndarray:
+    """The image (``shape``: H x W; ``rgb`` and ``known`` flat, row by row)
+    as H x W x 3, its holes filled (``known``: the pixels that are not). A hole with MIN_KNOWN_NEIGHBOURS known neighbours or
+    more takes the one of median luminance (the lower one of an even
+    count), which at an edge is one side of it, not a blend of both: beside
+    a light, a blend is many times the wall it should be. The other holes,
+    pull-push."""
+    height, width = (dr.opaque(mi.Int32, n) for n in shape)
+    idx = dr.arange(mi.Int32, dr.width(known))
+    x, y = idx % width, idx // width
+    luminance, source = [], []
+    for dy in (-1, 0, 1):
+        for dx in (-1, 0, 1):
+            if dx or dy:
+                qx, qy = x + dx, y + dy
+                q = qy * width + qx
+                ok = (qx >= 0) & (qx < width) & (qy >= 0) & (qy < height)
+                ok &= dr.gather(mi.Bool, known, q, ok)
+                luminance.append(dr.select(ok, mi.luminance(dr.gather(mi.Color3f, rgb, q, ok)),
+                                           dr.inf))
+                source.append(q)
+    count = sum(mi.Int32(dr.isfinite(value)) for value in luminance)
+    for i, j in _SORT8:
+        swap = luminance[j] < luminance[i]
+        luminance[i], luminance[j] = (dr.select(swap, luminance[j], luminance[i]),
+                                      dr.select(swap, luminance[i], luminance[j]))
+        source[i], source[j] = (dr.select(swap, source[j], source[i]),
+                                dr.select(swap, source[i], source[j]))
+    lower_median = (count - 1) // 2          # at most 3 of 8
+    pick = source[0]
+    for k in (1, 2, 3):
+        pick = dr.select(lower_median == k, source[k], pick)
+    take = ~known & (count >= MIN_KNOWN_NEIGHBOURS)
+    out = dr.select(take, dr.gather(mi.Color3f, rgb, pick, take), rgb)
+    filled = known | take
+    dr.eval(out, filled)
+    image = np.array(out, dtype=np.float32).T.reshape(*shape, 3)
+    filled = np.array(filled, dtype=np.float32).reshape(shape)
+    return pull_push(image, filled) if not (filled > 0).all() else image
 
 
 def _atrous_step(c4, v, guide4, width, height, step):
@@ -353,7 +421,11 @@ def _atrous_step(c4, v, guide4, width, height, step):
             sum_v += wt * wt * dr.gather(mi.Float, v, q)
     ok = sum_w > 0
     inv = dr.select(ok, dr.rcp(sum_w), 0.0)
-    out = dr.select(ok, mi.Vector4f(sum_c.x * inv, sum_c.y * inv, sum_c.z * inv, 1.0), p)
+    # A hole stays one, level after level: it has no guides of its own to
+    # stop the filter at edges, and a hole filled at one level would keep
+    # that level's noise (its zero normal stops every later level at it).
+    # It is filled once the filter is done, from the filtered pixels.
+    out = dr.select(ok, mi.Vector4f(sum_c.x * inv, sum_c.y * inv, sum_c.z * inv, p.w), p)
     return _pack(out, idx), dr.select(ok, sum_v * inv * inv, v)
 
 
@@ -427,8 +499,10 @@ def finish(requested: str, planned: str, reason: str, tensor: np.ndarray, weight
             refused.append("OIDN: fewer than one sample in some pixels")
             continue
         # The planner reserved the cautious prediction; the plain one must
-        # still fit now that the last wave's misfit is known.
-        if costs(method).predict(weights.size) > time_left - (time.perf_counter() - t0):
+        # still fit now that the last wave's misfit is known (less the
+        # inputs, made already, which the model's cost includes).
+        if (costs(method).predict(weights.size) - t_inputs
+                > time_left - (time.perf_counter() - t0)):
             refused.append(f"{method}: no time left")
             continue
         image, change = run(method, check=True)

@@ -181,11 +181,13 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
     stages = WaveStages(scene, camera, policy, block, settings, stats)
     policy.set_budget(budget, planner.subset.per_lane)
 
-    def finish_image(time_left):
-        """Settle, develop, reconstruct: the image the render returns now."""
+    def finish_image():
+        """Settle, develop, reconstruct: the image the render returns now
+        (reconstruction gets the time left once the film is developed)."""
         settled, raw, weights = _settle_and_develop(scene, pool, stages)
         image, done = reconstruct.finish(options.reconstruct, method, reason, raw, weights,
-                                         stats if guided else None, time_left, costs, kernel)
+                                         stats if guided else None,
+                                         deadline - time.perf_counter(), costs, kernel)
         return settled, raw, weights, image, done
 
     kernels = _KernelLog()
@@ -229,7 +231,7 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
                 at = t_snap - start
                 while pending_snapshots and at >= pending_snapshots[0]:
                     pending_snapshots.pop(0)
-                image = finish_image(deadline - time.perf_counter())[3]
+                image = finish_image()[3]
                 snapshots.append((at, np.array(image[..., :3], dtype=np.float32)))
                 paused = time.perf_counter() - t_snap
                 start += paused
@@ -243,7 +245,7 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
         # cost grows with the paths in flight and was reserved above.
         t_finish = time.perf_counter()
         report.paths_in_flight = pool.n_alive
-        settled, raw, weights, image, done = finish_image(deadline - time.perf_counter())
+        settled, raw, weights, image, done = finish_image()
         covered = coverage(weights)
         tensor = mi.TensorXf(image)
         dr.eval(tensor)
