@@ -264,3 +264,34 @@ def test_the_filter_fills_the_holes_of_a_half_traced_image_as_well_as_it_filters
     error = ((images["filter"] - ref) ** 2 / (ref ** 2 + 0.01)).mean(axis=-1)
     assert np.median(error[~own]) < 2 * np.median(error[own])
     assert metrics.relmse(images["filter"], ref) < metrics.relmse(images["fill"], ref)
+
+
+def test_warmup_compiles_the_kernel_that_fills_a_filters_holes(monkeypatch):
+    """Only a filter on a first pass cut short fills holes, which warm-up
+    renders never do: :func:`reconstruct.compile_hole_filling` compiles the
+    very kernel such a render launches."""
+    import drjit as dr
+    from test_budget import _interrupt_after_first_wave
+
+    def launched(run):
+        """The hash of the largest kernel ``run`` launches (the others copy
+        arrays out to numpy, one per image size: a filter without holes
+        launches them too)."""
+        dr.kernel_history()
+        run()
+        kernels = [e for e in dr.kernel_history() if e["type"] == dr.KernelType.JIT]
+        return max(kernels, key=lambda e: e["operation_count"])["hash"]
+    with dr.scoped_set_flag(dr.JitFlag.KernelHistory, True):
+        ahead = launched(reconstruct.compile_hole_filling)
+        in_render = []
+        fill = reconstruct.fill_holes
+
+        def recorded(*args):
+            in_render.append(launched(lambda: in_render.append(fill(*args))))
+            return in_render[-2]
+        monkeypatch.setattr(reconstruct, "fill_holes", recorded)
+        scene = shipped("cornell-box.xml", res=32)
+        result = timebound.render(scene, spp=4, reconstruct="filter", wave_size=300,
+                                  progress=_interrupt_after_first_wave())
+    assert result.report.samples_traced == 300 and len(in_render) == 2
+    assert in_render[1] == ahead

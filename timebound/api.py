@@ -195,6 +195,8 @@ def warmup(scene, **options) -> Report:
         for method in ("filter", "oidn"):
             if method == "filter" or reconstruct.oidn_available():
                 render(scene, spp=spp, **{**options, "reconstruct": method})
+    if options.get("reconstruct", "auto") in ("auto", "filter"):
+        reconstruct.compile_hole_filling()
     # A budget too small for any wave develops an empty film: kernels of
     # their own (a film no wave wrote), 10 ms to compile on a 512x512 image.
     render(scene, spp=spp, budget=1e-4, **options)

@@ -41,6 +41,8 @@ def _add_render_options(p: argparse.ArgumentParser) -> None:
                    help="trace both the mirror and the transmitted child at a hit")
     p.add_argument("--cutoff", type=float, default=None,
                    help="end paths whose throughput falls below this (biased; default 0: off)")
+    p.add_argument("--threads", type=int, default=None,
+                   help="Dr.Jit threads (default: the cores other processes leave free)")
     p.add_argument("--warmup", action="store_true",
                    help="compile the kernels before the clock starts")
 
@@ -48,7 +50,7 @@ def _add_render_options(p: argparse.ArgumentParser) -> None:
 def _render_kwargs(args) -> dict:
     kwargs = {"budget": args.budget, "spp": args.spp, "seed": args.seed}
     for name in ("policy", "shadows", "max_depth", "reconstruct", "style", "split_delta",
-                 "cutoff"):
+                 "cutoff", "threads"):
         value = getattr(args, name)
         if value is not None:
             kwargs[name] = value

@@ -15,6 +15,10 @@ import math
 from dataclasses import dataclass
 
 
+#: How fast the largest recent overrun is forgotten, per measurement.
+PEAK_DECAY = 0.9
+
+
 @dataclass
 class LinearCost:
     fixed: float
@@ -24,6 +28,9 @@ class LinearCost:
     #: Recent overrun of the model (seconds), for cautious predictions: only
     #: waves slower than predicted threaten the deadline.
     spread: float = 0.0
+    #: The largest recent overrun, decaying by PEAK_DECAY a measurement: what
+    #: a step that runs once, last, must allow for (see :meth:`reserve`).
+    peak: float = 0.0
 
     def predict(self, lanes: int) -> float:
         return self.fixed + self.per_lane * lanes
@@ -31,6 +38,14 @@ class LinearCost:
     def upper(self, lanes: int) -> float:
         """A cautious prediction: the model plus twice its recent overrun."""
         return self.predict(lanes) * 1.05 + 2.0 * self.spread
+
+    def reserve(self, lanes: int) -> float:
+        """The time to keep for a step that runs once at the end of a render
+        (developing, reconstructing): its misfit is the overshoot itself, so
+        it allows for the largest recent overrun, not a typical one. On a
+        machine whose cores are shared such a step (several short kernels)
+        takes up to three times its usual time, now and then."""
+        return max(self.upper(lanes), self.predict(lanes) * 1.05 + self.peak)
 
     def lanes_within(self, seconds: float) -> int:
         """The most lanes whose cautious prediction fits in ``seconds``."""
@@ -45,6 +60,7 @@ class LinearCost:
             # The first waves correct the priors; their misfit says nothing of
             # how much the machine varies.
             self.spread = self.forget * self.spread + (1 - self.forget) * max(0.0, residual)
+            self.peak = max(residual, PEAK_DECAY * self.peak, 0.0)
         if self.per_lane * lanes < self.fixed:
             self.fixed = max(0.0, f * self.fixed + (1 - f) * (seconds - self.per_lane * lanes))
         else:
@@ -54,7 +70,7 @@ class LinearCost:
 
     def as_dict(self) -> dict:
         return {"fixed_s": self.fixed, "per_lane_s": self.per_lane,
-                "spread_s": self.spread, "samples": self.samples}
+                "spread_s": self.spread, "peak_s": self.peak, "samples": self.samples}
 
 
 def default_wave_cost() -> LinearCost:

@@ -39,6 +39,9 @@ class RenderOptions:
     ``cutoff``: end a path once its throughput (the largest share of what
     it brings that reaches the pixel) falls below this, as classic ray
     tracers stop weak rays; an approximation, biased (darker), off at 0.
+    ``threads``: Dr.Jit's threads for the render; ``None``: the cores that
+    other processes leave free, measured before each render
+    (:mod:`timebound.machine`).
     """
 
     budget: float | None = None
@@ -57,6 +60,7 @@ class RenderOptions:
     background: tuple | None = None
     split_delta: bool = False
     cutoff: float = 0.0
+    threads: int | None = None
 
     def __post_init__(self):
         _check_budget(self.budget)
@@ -92,6 +96,7 @@ class RenderOptions:
                              f"got {self.cutoff!r}")
         object.__setattr__(self, "cutoff", float(self.cutoff))
         _check_int("wave_size", self.wave_size, minimum=1, optional=True)
+        _check_int("threads", self.threads, minimum=1, optional=True)
         _check_int("pool_capacity", self.pool_capacity, minimum=1)
         from .policies import resolve_policy
         resolve_policy(self.policy)  # raises ValueError naming the accepted policies

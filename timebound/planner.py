@@ -59,6 +59,13 @@ def forget(scene_key) -> None:
     _survival.pop(scene_key, None)
 
 
+def rescale(factor: float) -> None:
+    """Scale every model's cost per lane (Dr.Jit's thread count changed by
+    1 / ``factor``); the fixed costs, mostly Python's, stay."""
+    for model in _costs.values():
+        model.per_lane *= factor
+
+
 def costs_of(scene_key) -> dict:
     return {kind: model.as_dict() for (key, kind), model in _costs.items()
             if key == scene_key or key is None}
@@ -104,9 +111,9 @@ class Planner:
         (``reconstruction``: a method or a sequence of them, tried in turn),
         and hole filling while the samples may not cover the image (one per
         pixel) and the film was not seen covered."""
-        reserve = sum(model.upper(self.pixels) for model in self.guided)
+        reserve = sum(model.reserve(self.pixels) for model in self.guided)
         if self.fill is not None and traced < self.pixels and not self.covered:
-            reserve += self.fill.upper(self.pixels)
+            reserve += self.fill.reserve(self.pixels)
         return reserve
 
     def cost(self, kind: str) -> LinearCost:
@@ -146,7 +153,7 @@ class Planner:
             if self._in_place_possible(n_alive + n_camera):
                 return WavePlan("in_place", self.capacity, n_camera)
             return WavePlan("subset", min(n_alive + n_camera, self.largest_wave), n_camera)
-        reserve = self.finish.upper(MIN_WAVE) + self.reserve_after(next_rank)
+        reserve = self.finish.reserve(MIN_WAVE) + self.reserve_after(next_rank)
         if self.subset.samples >= 3:
             n_camera = self._births_that_fit(n_alive, n_camera, time_left - reserve)
         candidates = n_alive + n_camera
@@ -160,7 +167,7 @@ class Planner:
         # A subset wave of l lanes leaves at most n_alive + l paths to finish:
         # subset(l) + finish(n_alive + l) <= time_left.
         sub, fin = self.subset, self.finish
-        room = (time_left - fin.upper(n_alive) - self.reserve_after(next_rank)
+        room = (time_left - fin.reserve(n_alive) - self.reserve_after(next_rank)
                 - 2.0 * sub.spread)
         per_lane = 1.05 * (sub.per_lane + fin.per_lane)
         lanes = int(max(0.0, room / 1.05 - sub.fixed) / per_lane) if per_lane > 0 else 0
@@ -193,9 +200,9 @@ class Planner:
                            int(SHRINK * time_left / max(m.per_lane, 1e-12)))
             # Hole filling needs time only if this wave leaves the first pass
             # unfinished.
-            lanes = fitting(self.finish.upper(0) + self.reserve_after(self.pixels))
+            lanes = fitting(self.finish.reserve(0) + self.reserve_after(self.pixels))
             if next_rank + lanes < self.pixels:
-                lanes = fitting(self.finish.upper(0) + self.reserve_after(next_rank))
+                lanes = fitting(self.finish.reserve(0) + self.reserve_after(next_rank))
             if m.samples < 3:
                 lanes = min(lanes, PROBE_WAVE << (2 * m.samples))
             if lanes < MIN_WAVE and not (lanes == remaining and lanes >= 2):

@@ -97,8 +97,8 @@ def plan(requested: str, budget: float | None, pixels: int, costs) -> tuple[str,
         return requested, "asked for"
     if budget is None:
         return "fill", "no deadline: the unbiased estimate"
-    oidn_cost = costs("oidn").upper(pixels)
-    filter_cost = costs("filter").upper(pixels)
+    oidn_cost = costs("oidn").reserve(pixels)
+    filter_cost = costs("filter").reserve(pixels)
     if not oidn_available():
         why_not = "pyoidn is not installed"
     elif oidn_cost > OIDN_SHARE * budget:
@@ -329,6 +329,7 @@ def atrous(guides: Guides) -> np.ndarray:
     # product is many times either neighbour).
     radiance = mi.Color3f(filtered.x, filtered.y, filtered.z) * guides.albedo
     reached = filtered.w > 0
+    dr.eval(radiance, reached)  # (so that hole filling is one kernel, compiled ahead)
     if dr.all(reached):
         return guides.image(radiance)
     return fill_holes(radiance, reached, guides.shape)
@@ -380,6 +381,16 @@ def fill_holes(rgb: mi.Color3f, known: mi.Bool, shape: tuple) -> np.ndarray:
     image = np.array(out, dtype=np.float32).T.reshape(*shape, 3)
     filled = np.array(filled, dtype=np.float32).reshape(shape)
     return pull_push(image, filled) if not (filled > 0).all() else image
+
+
+def compile_hole_filling() -> None:
+    """Compile the kernel of :func:`fill_holes`, which only a filter on a
+    first pass cut short reaches (warm-up renders trace whole passes): the
+    first render to need it would pay 0.1 s for it."""
+    known = mi.Bool(np.array([True, True, True, False]))
+    rgb = mi.Color3f(np.ones((3, 4), np.float32))
+    dr.eval(known, rgb)         # in memory, as a filter's output is
+    fill_holes(rgb, known, (2, 2))
 
 
 def _atrous_step(c4, v, guide4, width, height, step):

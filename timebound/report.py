@@ -49,6 +49,8 @@ class Report:
     shadows: str = ""
     style: str = ""
     split_delta: bool = False
+    #: Dr.Jit threads the render ran on (timebound.machine).
+    threads: int = 0
     specializations: list = field(default_factory=list)
     #: IR operations of the largest kernel the render launched, and bytes of
     #: one pool slot of its records: what specialisation shrinks.

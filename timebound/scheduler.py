@@ -25,7 +25,7 @@ from .background import single_sample_pixels
 from .film import block_covers_film, coverage
 from .planner import Planner, costs_of
 from .planner import cost as planner_cost
-from . import reconstruct
+from . import machine, reconstruct
 from .integrators.features import PixelStats
 from .integrators.records import Records, record_type
 from .integrators.wave import (CameraSetup, WaveSettings, run_wave, spawn_camera_records,
@@ -117,6 +117,7 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
     budget = options.budget
     deadline = math.inf if budget is None or math.isinf(budget) else start + budget
 
+    threads = machine.adapt_threads(options.threads)
     film = sensor.film()
     film.prepare([])
     block = film.create_block()
@@ -161,7 +162,8 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
     report = Report(budget=budget, width=width, height=height, spp=spp,
                     samples_planned=total, policy=getattr(policy, "name", type(policy).__name__),
                     shadows=options.shadows, style=options.style,
-                    split_delta=options.split_delta, specializations=switches)
+                    split_delta=options.split_delta, specializations=switches,
+                    threads=threads)
 
     def costs(kind):
         return planner_cost(id(scene), kind)
