@@ -102,3 +102,17 @@ def test_timeline_keeps_snapshots_off_the_clock(scene):
     assert result.report.elapsed < 0.3 + 0.5
     with pytest.raises(ValueError, match="timeline"):
         timebound.render(scene, budget=0.1, timeline=[-1])
+
+
+def test_one_slow_wave_does_not_set_the_cost_model_but_a_lasting_slowdown_does():
+    from timebound.costmodel import OUTLIER, LinearCost
+    model = LinearCost(fixed=1e-4, per_lane=1e-6)
+    for _ in range(6):
+        model.update(1000, 1.1e-3)
+    usual = model.predict(1000)
+    model.update(1000, 10 * usual)            # one wave descheduled
+    assert model.predict(1000) < OUTLIER * usual
+    assert model.peak > 8 * usual             # what a step run once must allow for
+    for _ in range(8):
+        model.update(1000, 2 * usual)         # the machine got slower
+    assert model.predict(1000) > 1.9 * usual

@@ -17,6 +17,8 @@ from dataclasses import dataclass
 
 #: How fast the largest recent overrun is forgotten, per measurement.
 PEAK_DECAY = 0.9
+#: A measurement counts as at most this many times the model's prediction.
+OUTLIER = 1.5
 
 
 @dataclass
@@ -54,13 +56,22 @@ class LinearCost:
         return 1 << 62 if math.isinf(lanes) else max(0, int(lanes))
 
     def update(self, lanes: int, seconds: float) -> None:
+        overrun = seconds - self.predict(lanes)
+        if self.samples >= 3:
+            # One wave far slower than the model (a thread descheduled, a
+            # burst of page faults) moves it as one OUTLIER times slower
+            # would: at a 20 ms budget, learnt in full, such a wave (21 ms
+            # where 8 were usual) left the next two renders no wave that fit.
+            # A lasting slowdown is still learnt, a factor at a time.
+            seconds = min(seconds, OUTLIER * self.predict(lanes))
         residual = seconds - self.predict(lanes)
         f = self.forget if self.samples else 0.0
         if self.samples >= 3:
             # The first waves correct the priors; their misfit says nothing of
             # how much the machine varies.
             self.spread = self.forget * self.spread + (1 - self.forget) * max(0.0, residual)
-            self.peak = max(residual, PEAK_DECAY * self.peak, 0.0)
+            # (in full: it is what a step run once must allow for)
+            self.peak = max(overrun, PEAK_DECAY * self.peak, 0.0)
         if self.per_lane * lanes < self.fixed:
             self.fixed = max(0.0, f * self.fixed + (1 - f) * (seconds - self.per_lane * lanes))
         else:
