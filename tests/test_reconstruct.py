@@ -162,7 +162,7 @@ def test_the_planner_reserves_the_reconstruction():
     for method in ("filter", "oidn"):
         p = Planner("reserve-test", "deferred", 1 << 16, 1 << 16, deadline=1.0, pixels=pixels,
                     reconstruction=method)
-        assert p.reserve_after(pixels) == pytest.approx(cost(None, method).upper(pixels))
+        assert p.reserve_after(pixels) == pytest.approx(cost(None, method).reserve(pixels))
         assert p.reserve_after(0) > p.reserve_after(pixels)  # and the holes' fill
     none = Planner("reserve-test", "deferred", 1 << 16, 1 << 16, deadline=1.0, pixels=pixels,
                    reconstruction="none")
