@@ -323,10 +323,9 @@ def atrous(guides: Guides) -> np.ndarray:
         dr.eval(c4, v)
     n = dr.width(v)
     filtered = dr.gather(mi.Vector4f, c4, dr.arange(mi.UInt32, n))
-    # The albedo put back, then the holes filled from the filtered pixels
-    # around them: in radiance, not as a neighbour's irradiance times a
-    # neighbour's albedo (next to a light, whose albedo is about 0, that
-    # product is many times either neighbour).
+    # The albedo put back first, then the holes filled from the filtered
+    # pixels around them: a hole takes a neighbour's radiance, not one
+    # neighbour's lighting times another's albedo.
     radiance = mi.Color3f(filtered.x, filtered.y, filtered.z) * guides.albedo
     reached = filtered.w > 0
     dr.eval(radiance, reached)  # (so that hole filling is one kernel, compiled ahead)
@@ -344,11 +343,11 @@ _SORT8 = ((0, 1), (2, 3), (4, 5), (6, 7), (0, 2), (1, 3), (4, 6), (5, 7), (1, 2)
 
 def fill_holes(rgb: mi.Color3f, known: mi.Bool, shape: tuple) -> np.ndarray:
     """The image (``shape``: H x W; ``rgb`` and ``known`` flat, row by row)
-    as H x W x 3, its holes filled (``known``: the pixels that are not). A hole with MIN_KNOWN_NEIGHBOURS known neighbours or
-    more takes the one of median luminance (the lower one of an even
-    count), which at an edge is one side of it, not a blend of both: beside
-    a light, a blend is many times the wall it should be. The other holes,
-    pull-push."""
+    as H x W x 3, its holes filled (``known``: the pixels that are not). A
+    hole with MIN_KNOWN_NEIGHBOURS known neighbours or more takes the one of
+    median luminance (the lower one of an even count), which at an edge is
+    one side of it, not a blend of both: beside a light, a blend is many
+    times the wall it should be. The other holes, pull-push."""
     height, width = (dr.opaque(mi.Int32, n) for n in shape)
     idx = dr.arange(mi.Int32, dr.width(known))
     x, y = idx % width, idx // width
