@@ -81,15 +81,15 @@ class WaveSettings:
     #: Whether a ray can be refracted (``no-transmission``: the relative
     #: index of refraction stays 1).
     refraction: bool = True
+    #: Deferred light joins the radiance at once and is subtracted when its
+    #: shadow ray is blocked, instead of waiting apart (:func:`settle_shadow`);
+    #: only for the accumulation study, which measures what it loses.
+    take_back: bool = False
 
     @property
     def samples_lights(self) -> bool:
         """Whether a vertex may sample an emitter (no smooth lobe, none may)."""
         return self.sample_emitters and self.lobes != "delta"
-    #: Deferred light joins the radiance at once and is subtracted when its
-    #: shadow ray is blocked, instead of waiting apart (:func:`settle_shadow`);
-    #: only for the accumulation study, which measures what it loses.
-    take_back: bool = False
 
 
 def mis_weight(pdf_a, pdf_b):

@@ -20,10 +20,10 @@ image to float precision):
   carried, and where every lobe is delta (a path seen by delta bounces
   only) an emitter hit needs no MIS at all: no emitter pdf is evaluated;
 * ``no-transmission``: no BSDF lets light through (not even a null
-  pass-through), so no ray is refracted: the relative index of refraction stays 1 (neither updated
-  nor read by Russian roulette), and ``split_delta``, which splits a hit
-  only where a transmitted child exists, keeps no branch slot in the
-  records;
+  pass-through), so no ray is refracted: the relative index of refraction
+  stays 1 (neither updated nor read by Russian roulette), and
+  ``split_delta``, which splits a hit only where a transmitted child
+  exists, keeps no branch slot in the records;
 * ``no-occlusion``: nothing can block a shadow ray where the light it
   carries could be reflected: the scene is one shape that is not an
   emitter, either flat (a segment leaving a plane never meets it again) or

@@ -56,15 +56,16 @@ class LinearCost:
         return 1 << 62 if math.isinf(lanes) else max(0, int(lanes))
 
     def update(self, lanes: int, seconds: float) -> None:
-        overrun = seconds - self.predict(lanes)
+        predicted = self.predict(lanes)
+        overrun = seconds - predicted
         if self.samples >= 3:
             # One wave far slower than the model (a thread descheduled, a
             # burst of page faults) moves it as one OUTLIER times slower
             # would: at a 20 ms budget, learnt in full, such a wave (21 ms
             # where 8 were usual) left the next two renders no wave that fit.
             # A lasting slowdown is still learnt, a factor at a time.
-            seconds = min(seconds, OUTLIER * self.predict(lanes))
-        residual = seconds - self.predict(lanes)
+            seconds = min(seconds, OUTLIER * predicted)
+        residual = seconds - predicted
         f = self.forget if self.samples else 0.0
         if self.samples >= 3:
             # The first waves correct the priors; their misfit says nothing of
