@@ -32,12 +32,17 @@ class PixelStats:
     The moments are box-filtered (each sample counts in the pixel it falls
     in) whatever the film's reconstruction filter: their mean is a noisy
     image whose noise is independent from pixel to pixel, which is what a
-    denoiser expects, and their spread is the variance of that mean."""
+    denoiser expects, and their spread is the variance of that mean.
 
-    def __init__(self, width: int, height: int, crop_offset):
+    ``primary=False`` keeps the moments only (a policy's statistics): the
+    primary-hit features cost a BSDF evaluation and eight atomic adds per
+    camera ray, a quarter of a render's throughput."""
+
+    def __init__(self, width: int, height: int, crop_offset, primary: bool = True):
         self.width, self.height = int(width), int(height)
         n = self.width * self.height
-        self.primary = dr.zeros(mi.Float, n * PRIMARY_CHANNELS)
+        self.records_primary = primary
+        self.primary = dr.zeros(mi.Float, n * PRIMARY_CHANNELS if primary else 1)
         self.moments = dr.zeros(mi.Float, n * MOMENT_CHANNELS)
         dr.make_opaque(self.primary, self.moments)
         self._offset = mi.ScalarVector2f(crop_offset)
@@ -55,7 +60,9 @@ class PixelStats:
     def add_primary(self, pos, si: mi.SurfaceInteraction3f, bsdf, active) -> None:
         """Add the features of the camera rays' hits. A miss, like a surface
         without a diffuse lobe, has albedo one (what it shows is its own
-        colour), and no normal or distance."""
+        colour), and no normal or distance. Nothing without ``primary``."""
+        if not self.records_primary:
+            return
         hit = si.is_valid()
         albedo = bsdf.eval_diffuse_reflectance(si, hit & active)
         albedo = dr.select(hit & (dr.max(albedo) > 0.0), albedo, 1.0)
@@ -87,11 +94,18 @@ class PixelStats:
         error = dr.sqrt(variance_of_mean / (y * y + 0.01))
         return dr.select(n > 1.0, dr.minimum(error, 1.0), 1.0)
 
+    def moment_array(self) -> np.ndarray:
+        """The moments as numpy (H x W x 5: RGB sums, sum of squared
+        luminance, sample count)."""
+        return np.array(self.moments, dtype=np.float32).reshape(self.height, self.width,
+                                                                MOMENT_CHANNELS)
+
     def arrays(self) -> "PixelArrays":
         """The per-pixel averages as numpy arrays."""
         shape = (self.height, self.width)
-        primary = np.array(self.primary, dtype=np.float32).reshape(*shape, PRIMARY_CHANNELS)
-        moments = np.array(self.moments, dtype=np.float32).reshape(*shape, MOMENT_CHANNELS)
+        primary = (np.array(self.primary, dtype=np.float32).reshape(*shape, PRIMARY_CHANNELS)
+                   if self.records_primary else np.zeros((*shape, PRIMARY_CHANNELS), np.float32))
+        moments = self.moment_array()
         hits, samples = primary[..., 7], moments[..., 4]
         per_hit = 1.0 / np.maximum(hits, 1.0)[..., None]
         per_sample = 1.0 / np.maximum(samples, 1.0)[..., None]

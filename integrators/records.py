@@ -85,9 +85,22 @@ class SplitRecords(Records):
     }
 
 
-def record_type(split_delta: bool) -> type:
-    """The record of a render: with a branch slot where it splits."""
-    return SplitRecords if split_delta else Records
+def _with_film_weight(base: type) -> type:
+    return type("Weighted" + base.__name__, (base,), {
+        "__doc__": base.__doc__ + "\n\n    With the camera sample's weight on the film "
+                   "(``film_weight``): a policy that gives a pixel several samples in "
+                   "one pass weighs each by the inverse of their number.",
+        "DRJIT_STRUCT": {**base.DRJIT_STRUCT, "film_weight": mi.Float}})
+
+
+_WEIGHTED = {base: _with_film_weight(base) for base in (Records, SplitRecords)}
+
+
+def record_type(split_delta: bool, film_weight: bool = False) -> type:
+    """The record of a render: with a branch slot where it splits, and the
+    sample's film weight where the policy weighs its samples."""
+    base = SplitRecords if split_delta else Records
+    return _WEIGHTED[base] if film_weight else base
 
 
 #: Bytes one slot occupies without a branch slot.

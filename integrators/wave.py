@@ -81,6 +81,9 @@ class WaveSettings:
     #: Whether a ray can be refracted (``no-transmission``: the relative
     #: index of refraction stays 1).
     refraction: bool = True
+    #: Records carry each camera sample's weight on the film (a policy that
+    #: gives a pixel several samples in a pass: Policy.film_weight).
+    film_weights: bool = False
     #: Deferred light joins the radiance at once and is subtracted when its
     #: shadow ray is blocked, instead of waiting apart (:func:`settle_shadow`);
     #: only for the accumulation study, which measures what it loses.
@@ -148,18 +151,21 @@ class CameraSetup:
 
 def spawn_camera_records(scene: mi.Scene, camera: CameraSetup, pixel: mi.UInt32,
                          sample: mi.UInt32, rank: mi.UInt32,
-                         settings: WaveSettings) -> Records:
+                         settings: WaveSettings, film_weight=None) -> Records:
     """Camera records for these (pixel, sample) pairs: the first stage of a
-    path, run only over the lanes that start one."""
+    path, run only over the lanes that start one. ``film_weight``: each
+    sample's weight on the film, where ``settings.film_weights``."""
     ray, ray_weight, pos, rng = camera.spawn(pixel, sample)
     n = dr.width(rank)
     has_env = scene.environment() is not None
-    branch = {}
+    optional = {}
     if settings.split_delta:
-        branch = dict(b_o=dr.zeros(mi.Point3f, n), b_d=dr.zeros(mi.Vector3f, n),
-                      b_beta=dr.zeros(mi.Color3f, n), b_eta=dr.full(mi.Float, 1.0, n),
-                      b_depth=dr.zeros(mi.UInt32, n), b_pending=dr.zeros(mi.Bool, n))
-    return record_type(settings.split_delta)(
+        optional = dict(b_o=dr.zeros(mi.Point3f, n), b_d=dr.zeros(mi.Vector3f, n),
+                        b_beta=dr.zeros(mi.Color3f, n), b_eta=dr.full(mi.Float, 1.0, n),
+                        b_depth=dr.zeros(mi.UInt32, n), b_pending=dr.zeros(mi.Bool, n))
+    if settings.film_weights:
+        optional["film_weight"] = mi.Float(film_weight)
+    return record_type(settings.split_delta, settings.film_weights)(
         o=ray.o, d=ray.d, beta=ray_weight, L=dr.zeros(mi.Color3f, n),
         eta=dr.full(mi.Float, 1.0, n), depth=dr.zeros(mi.UInt32, n), pos=pos, rank=rank,
         prev_p=dr.zeros(mi.Point3f, n), prev_pdf=dr.full(mi.Float, 1.0, n),
@@ -168,15 +174,22 @@ def spawn_camera_records(scene: mi.Scene, camera: CameraSetup, pixel: mi.UInt32,
         rng_state=rng.state, rng_inc=rng.inc, alive=dr.full(mi.Bool, True, n),
         s_o=dr.zeros(mi.Point3f, n), s_d=dr.zeros(mi.Vector3f, n),
         s_tmax=dr.zeros(mi.Float, n), s_c=dr.zeros(mi.Color3f, n),
-        s_pending=dr.zeros(mi.Bool, n), **branch)
+        s_pending=dr.zeros(mi.Bool, n), **optional)
 
 
 def splat_paths(block: mi.ImageBlock, rec: Records, active=True, stats=None) -> None:
-    """Add the radiance of these paths to the film, sample weight one each
-    (alpha from whether the path hit anything, as in Mitsuba's ``path``),
-    and to the per-pixel moments when ``stats`` (a PixelStats) is given."""
+    """Add the radiance of these paths to the film, at their film weight
+    (one unless the records carry one; alpha from whether the path hit
+    anything, as in Mitsuba's ``path``), and to the per-pixel moments,
+    unweighted, when ``stats`` (a PixelStats) is given."""
     L = dr.select(rec.valid, rec.L, 0.0)
-    block.put(rec.pos, mi.Color0f(), L, dr.select(rec.valid, 1.0, 0.0), 1.0, active)
+    alpha = dr.select(rec.valid, 1.0, 0.0)
+    weight = getattr(rec, "film_weight", None)
+    if weight is None:
+        block.put(rec.pos, mi.Color0f(), L, alpha, 1.0, active)
+    else:
+        # The film divides by the summed weight: value and alpha come weighted.
+        block.put(rec.pos, mi.Color0f(), L * weight, alpha * weight, weight, active)
     if stats is not None:
         stats.add_samples(rec.pos, L, active)
 
@@ -358,7 +371,7 @@ def run_wave(scene: mi.Scene, rec: Records, settings: WaveSettings, stats=None):
                          mi.UInt32(weak) if settings.cutoff > 0.0 else 0)
 
     # ---- Next records -------------------------------------------------------
-    out = record_type(settings.split_delta)(
+    out = record_type(settings.split_delta, settings.film_weights)(
         o=dr.select(skip, si.spawn_ray(d).o, next_ray.o),
         d=dr.select(skip, d, next_ray.d),
         beta=dr.select(skip, beta, beta_next),
@@ -378,6 +391,7 @@ def run_wave(scene: mi.Scene, rec: Records, settings: WaveSettings, stats=None):
         rng_inc=rng.inc,
         alive=continues | skip,
         s_o=rec.s_o, s_d=rec.s_d, s_tmax=rec.s_tmax, s_c=rec.s_c, s_pending=rec.s_pending,
+        **({"film_weight": rec.film_weight} if settings.film_weights else {}),
     )
     if settings.deferred and settings.samples_lights:
         out.s_o, out.s_d, out.s_tmax = shadow_ray.o, shadow_ray.d, shadow_ray.maxt

@@ -70,3 +70,18 @@ def test_deferred_and_immediate_agree_to_float_precision():
     b = timebound.render(scene, spp=8, seed=3, shadows="immediate").image
     assert np.abs(a - b).max() <= 1e-5 * max(1.0, float(np.abs(b).max()))
     assert np.abs(b).max() > 0
+
+
+@pytest.mark.parametrize("case", ["cornell-box (area light)",
+                                  "environment and sun, rgba film, box filter"])
+def test_adaptive_sampling_converges_to_path(case, path_integrator):
+    """``adaptive`` gives noisy pixels more samples, each weighing 1/m of
+    the m its pixel takes in a pass: under a Gaussian filter, whose pixels
+    also take their neighbours' samples, those weights keep the image that
+    of even sampling (with a box filter any counts would)."""
+    make, max_depth = CASES[case]
+    scene = make()
+    ours = _timebound_stack(scene, max_depth=max_depth, policy="adaptive")
+    theirs = _path_stack(scene, path_integrator(max_depth))
+    same, figures = compare_means(ours, theirs)
+    assert same, figures

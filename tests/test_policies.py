@@ -177,10 +177,85 @@ def test_adaptive_renders_keep_pixel_statistics():
     import timebound
     from conftest import shipped
 
-    result = timebound.render(shipped("cornell-box.xml", res=8), spp=4, policy="adaptive",
+    result = timebound.render(shipped("cornell-box.xml", res=8), spp=10, policy="adaptive",
                               wave_size=50, reconstruct="none")
-    assert result.report.completed
-    assert (result.features.samples == 4).all()
+    # 10 spp: one pass, four of two samples a pixel on average (the last
+    # spread by noise, each pixel at least one), and one of one each.
+    assert result.report.completed and result.report.samples_planned == 64 * 10
+    samples = result.features.samples
+    assert samples.sum() == 64 * 10 and samples.min() >= 6 and samples.max() > samples.min()
+
+
+def _adaptive_passes(policy, stats):
+    """Begin every later pass of an adaptive policy in turn (as a render's
+    waves would), with ``stats`` as what has been seen: the (pixel, sample,
+    film weight) of each pass's ranks."""
+    policy.stats = stats
+    passes, start = [], policy.pixel_count
+    while start < policy.planned:
+        end = policy.plan_births(start)
+        assert end > start and ((end - start) % policy.later_pass == 0 or end == policy.planned)
+        assert policy.plan_births(start + 1) == end
+        for begin in range(start, end, policy.later_pass):
+            ranks = mi.UInt32(np.arange(begin, min(begin + policy.later_pass, end),
+                                        dtype=np.uint32))
+            pixel, sample = policy.camera_sample(ranks)
+            passes.append((pixel.numpy(), sample.numpy(), policy.film_weight(ranks).numpy()))
+        start = end
+    assert policy.plan_births(start) == policy.planned
+    return passes
+
+
+def _noisy_stats(width, height, noisy):
+    """PixelStats of four samples a pixel: 0, 2, 0, 2 where ``noisy`` (a
+    mask), 1, 1, 1, 1 elsewhere."""
+    stats = PixelStats(width, height, (0, 0))
+    y, x = np.mgrid[0:height, 0:width]
+    pos = mi.Point2f(mi.Float(np.tile(x.ravel() + 0.5, 4)), mi.Float(np.tile(y.ravel() + 0.5, 4)))
+    wild = np.tile(noisy.ravel(), 4)
+    values = np.where(wild, np.repeat([0.0, 2.0, 0.0, 2.0], width * height), 1.0)
+    stats.add_samples(pos, mi.Color3f(mi.Float(values.astype(np.float32))), True)
+    return stats
+
+
+def test_adaptive_gives_noisy_pixels_more_samples_each_weighing_less():
+    width, height = 40, 30
+    noisy = np.zeros((height, width), bool)
+    noisy[10:20, 10:20] = True
+    policy = AdaptivePolicy()
+    policy.prepare(width, height, 11, seed=0)
+    passes = _adaptive_passes(policy, _noisy_stats(width, height, noisy))
+    assert len(passes) == 5 == policy.even_passes + 2
+    for pixel, _, weight in passes[:policy.even_passes]:
+        assert (np.bincount(pixel, minlength=width * height) == 2).all() and (weight == 0.5).all()
+    for pixel, sample, weight in passes[policy.even_passes:]:
+        counts = np.bincount(pixel, minlength=width * height)
+        # Every pixel once at least; the pass weighs every pixel alike.
+        assert counts.min() >= 1 and len(pixel) == 2 * width * height
+        np.testing.assert_allclose(np.bincount(pixel, weight, width * height), 1.0, rtol=1e-6)
+        np.testing.assert_allclose(weight, 1.0 / counts[pixel], rtol=1e-6)
+        # Noisy pixels (and their neighbours, whose 3x3 pooled samples
+        # disagree) take more, and their extra samples go first.
+        far = np.ones_like(noisy)
+        far[8:22, 8:22] = False
+        assert counts.reshape(height, width)[noisy].min() > 2
+        assert (counts.reshape(height, width)[far] == 1).all()
+        extra = len(pixel) - width * height
+        assert (counts[pixel[:extra]] >= 2).all() and noisy.ravel()[pixel[:extra]].any()
+    pairs = np.concatenate([p.astype(np.int64) << 32 | s for p, s, _ in passes])
+    assert len(np.unique(pairs)) == len(pairs)
+
+
+def test_adaptive_without_statistics_samples_evenly():
+    policy = AdaptivePolicy()
+    policy.prepare(12, 10, 8, seed=0)
+    passes = _adaptive_passes(policy, PixelStats(12, 10, (0, 0)))
+    # 8 spp: the first pass, three of two samples a pixel, one of one.
+    assert len(passes) == 4 and policy.planned == 120 * 8
+    for pixel, _, weight in passes[:3]:
+        assert (np.bincount(pixel, minlength=120) == 2).all() and (weight == 0.5).all()
+    pixel, _, weight = passes[3]
+    assert (np.bincount(pixel, minlength=120) == 1).all() and (weight == 1.0).all()
 
 
 def test_deadline_gives_each_camera_sample_an_equal_share_of_the_budget():
@@ -263,6 +338,11 @@ def test_a_custom_policy_in_a_few_lines_renders():
     assert result.report.completed and result.report.policy == "policy"
 
 
+#: The policies that take spp samples of every pixel (``adaptive`` spreads
+#: them by noise: tests/test_convergence.py checks its image).
+EVEN_POLICIES = sorted(set(BUILTIN_POLICIES) - {"adaptive"})
+
+
 def test_every_policy_converges_to_the_same_image():
     """Each record's random numbers depend only on its pixel, sample index
     and the seed, so with unlimited time the order of work changes nothing
@@ -272,7 +352,7 @@ def test_every_policy_converges_to_the_same_image():
 
     scene = shipped("two-spheres.xml", res_x=24, res_y=18)
     images = {name: timebound.render(scene, spp=4, seed=9, policy=name).image
-              for name in BUILTIN_POLICIES}
+              for name in EVEN_POLICIES}
     reference = images["weight"]
     assert reference.max() > 0
     for name, image in images.items():
@@ -290,7 +370,7 @@ def _every_sample(policy, single=None):
     return pixel.astype(np.int64), sample.astype(np.int64)
 
 
-@pytest.mark.parametrize("name", sorted(BUILTIN_POLICIES))
+@pytest.mark.parametrize("name", EVEN_POLICIES)
 def test_every_policy_takes_each_sample_of_each_pixel_once(name):
     pixel, sample = _every_sample(resolve_policy(name))
     pairs = pixel * 3 + sample
@@ -301,7 +381,7 @@ def test_every_policy_takes_each_sample_of_each_pixel_once(name):
             assert np.array_equal(np.sort(pixel[12000 * k:12000 * (k + 1)]), np.arange(12000))
 
 
-@pytest.mark.parametrize("name", sorted(BUILTIN_POLICIES))
+@pytest.mark.parametrize("name", EVEN_POLICIES)
 def test_pixels_planned_for_one_sample_take_only_their_first(name):
     single = np.random.default_rng(3).random((100, 120)) < 0.4
     policy = resolve_policy(name)
@@ -315,3 +395,17 @@ def test_pixels_planned_for_one_sample_take_only_their_first(name):
     if name not in ("scanline", "random"):
         assert np.array_equal(np.sort(pixel[:12000]), np.arange(12000))
         assert policy.later_pass == many.sum()
+
+
+def test_adaptive_passes_skip_pixels_planned_for_one_sample():
+    single = np.random.default_rng(3).random((30, 40)) < 0.4
+    policy = AdaptivePolicy()
+    policy.prepare(40, 30, 3, seed=7)
+    policy.plan_single_samples(single)
+    many = ~single.ravel()
+    assert policy.later_pass == 2 * many.sum() and policy.planned == 1200 + 2 * many.sum()
+    first, sample = samples(policy, range(1200))
+    assert np.array_equal(np.sort(first), np.arange(1200)) and not sample.any()
+    (pixel, sample, weight), = _adaptive_passes(policy, _noisy_stats(40, 30, single))
+    assert many[pixel].all() and (sample > 0).all()
+    np.testing.assert_allclose(np.bincount(pixel, weight, 1200)[many], 1.0, rtol=1e-6)

@@ -5,7 +5,7 @@ examples on every run).
 * With unlimited time the image does not depend on how the work was cut
   into waves or ordered: every record's random numbers depend only on its
   pixel, its sample index and the seed, so only the order of float sums
-  differs.
+  differs (``adaptive`` excepted: it still traces every planned sample).
 * Under any budget the result is a valid image and an honest report.
 """
 
@@ -25,12 +25,19 @@ SPP = 4
 PROPERTY = settings(derandomize=True, max_examples=25, deadline=None,
                     suppress_health_check=[HealthCheck.too_slow])
 
-ways_to_cut_the_work = st.fixed_dictionaries({
-    "policy": st.sampled_from(sorted(timebound.BUILTIN_POLICIES)),
-    "shadows": st.sampled_from(["deferred", "immediate"]),
-    "wave_size": st.one_of(st.none(), st.integers(1, 3 * PIXELS * SPP)),
-    "pool_capacity": st.integers(1, 2 * PIXELS * SPP),
-})
+#: ``adaptive`` decides its samples from what the waves before have seen,
+#: so how the work is cut changes its image (tests/test_convergence.py
+#: checks what it converges to).
+EVEN_POLICIES = sorted(set(timebound.BUILTIN_POLICIES) - {"adaptive"})
+
+
+def ways_to_cut_the_work(policies=tuple(sorted(timebound.BUILTIN_POLICIES))):
+    return st.fixed_dictionaries({
+        "policy": st.sampled_from(policies),
+        "shadows": st.sampled_from(["deferred", "immediate"]),
+        "wave_size": st.one_of(st.none(), st.integers(1, 3 * PIXELS * SPP)),
+        "pool_capacity": st.integers(1, 2 * PIXELS * SPP),
+    })
 
 
 @pytest.fixture(scope="module")
@@ -42,7 +49,7 @@ def reference():
 
 
 @PROPERTY
-@given(options=ways_to_cut_the_work)
+@given(options=ways_to_cut_the_work(EVEN_POLICIES))
 def test_unlimited_time_gives_one_image_however_the_work_is_cut(reference, options):
     result = timebound.render(SCENE, spp=SPP, seed=5, reconstruct="none", **options)
     report = result.report
@@ -52,7 +59,17 @@ def test_unlimited_time_gives_one_image_however_the_work_is_cut(reference, optio
 
 
 @PROPERTY
-@given(options=ways_to_cut_the_work,
+@given(options=ways_to_cut_the_work(["adaptive"]))
+def test_adaptive_traces_every_planned_sample_however_the_work_is_cut(options):
+    result = timebound.render(SCENE, spp=9, seed=5, reconstruct="none", **options)
+    report = result.report
+    assert report.completed and report.samples_traced == PIXELS * 9
+    assert report.paths_in_flight == 0 and report.shadows_pending == 0
+    assert result.image.max() > 0 and np.isfinite(result.image).all()
+
+
+@PROPERTY
+@given(options=ways_to_cut_the_work(),
        budget=st.one_of(st.just(0.0), st.floats(1e-4, 0.05)),
        reconstruct=st.sampled_from(["none", "fill", "auto"]))
 def test_any_budget_gives_a_valid_image_and_an_honest_report(options, budget, reconstruct):

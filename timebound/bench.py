@@ -251,6 +251,7 @@ ERROR_METHODS = {
     "filter": {"reconstruct": "filter"},
     "oidn": {"reconstruct": "oidn"},
     "weight": {"policy": "weight", "reconstruct": "fill"},
+    "adaptive": {"policy": "adaptive", "reconstruct": "fill"},
     "scanline": {"policy": "scanline", "reconstruct": "fill"},
     "random": {"policy": "random", "reconstruct": "fill"},
     "mitsuba-progressive": None,
@@ -343,7 +344,8 @@ def error(rounds: int, reps: int, progress=print, ref_spp: int = 512) -> str:
     lines = [f"Scenes {scenes}; "
              f"each method in its own process after its warm-up; {max(1, reps)} seeds; "
              f"reference: Mitsuba `path`, {ref_spp} spp. `auto`, `none`, `filter`, `oidn`: "
-             f"the default policy with each `reconstruct`; `weight`, `scanline`, `random`: "
+             f"the default policy with each `reconstruct`; `weight`, `adaptive`, `scanline`, "
+             f"`random`: "
              f"those policies, holes filled only. Median relMSE (lower is better); the "
              f"last columns: what `auto` used and its median reconstruction time, and its "
              f"error over that of `none` and of Mitsuba progressive. "

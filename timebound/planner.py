@@ -81,7 +81,7 @@ class WavePlan:
 class Planner:
     def __init__(self, scene_key, shadows: str, capacity: int, largest_wave: int,
                  deadline: float, whole_paths: bool = False, pixels: int = 1,
-                 reconstruction="fill", features: bool = False, later_pass: int | None = None):
+                 reconstruction="fill", features: str = "", later_pass: int | None = None):
         self.key, self.capacity, self.largest_wave = scene_key, capacity, largest_wave
         self.has_deadline = deadline != math.inf
         self.whole_paths = whole_paths
@@ -91,9 +91,10 @@ class Planner:
         self.later_pass = pixels if later_pass is None else later_pass
         #: Set once the film has weight in every pixel: no hole to fill then.
         self.covered = False
-        # Waves that also record the features for reconstruction are other
-        # kernels, with costs of their own.
-        self._suffix = "+features" if features else ""
+        # Waves that also record per-pixel statistics ("features" for a
+        # guided reconstruction, "moments" for a policy) are other kernels,
+        # with costs of their own.
+        self._suffix = "+" + features if features else ""
         self.paths = self.cost("paths")
         # Pull-push fills holes for every method but "none"; the guided
         # methods (filter, OIDN) planned run after it, at every render.

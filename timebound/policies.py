@@ -1,6 +1,6 @@
 """Policies: the order of work.
 
-A policy answers two questions, and a third where it wants to:
+A policy answers two questions, and others where it wants to:
 
 * which camera sample comes next: ``camera_sample(rank)`` maps the rank of a
   camera sample (0, 1, 2, ... in the order they are born) to a pixel and the
@@ -12,7 +12,11 @@ A policy answers two questions, and a third where it wants to:
   samples in rank order;
 * which paths end before their time: ``cut(records)``, after each wave
   (none by default), told the budget and the time a bounce takes by
-  ``set_budget``.
+  ``set_budget``;
+* how much a camera sample weighs on the film, ``film_weight(rank)`` (one
+  by default), and which samples may start now, ``plan_births(next_rank)``
+  (all planned by default): a policy that decides its samples as the
+  render goes, from what it has seen (``adaptive``), decides them there.
 
 A policy knows the pool's fields (:class:`timebound.integrators.Records`),
 and the per-pixel sample statistics where it sets ``needs_stats``, but
@@ -27,6 +31,8 @@ import math
 import drjit as dr
 import mitsuba as mi
 import numpy as np
+
+from .allocation import noise_scores, pass_counts
 
 
 class Policy:
@@ -101,6 +107,17 @@ class Policy:
 
     def camera_priority(self, rank: np.ndarray) -> np.ndarray:
         return np.zeros(len(rank), np.float32)
+
+    def film_weight(self, rank: mi.UInt32) -> mi.Float | None:
+        """The weight on the film of the camera sample of this rank (None:
+        every sample weighs one, and records carry no weight)."""
+        return None
+
+    def plan_births(self, next_rank: int) -> int:
+        """Called before each wave: the rank below which camera samples may
+        be started now (at most ``planned``). A policy that decides its
+        samples as the render goes decides those ranks here."""
+        return self.planned
 
     def priority(self, records) -> mi.Float:
         return dr.zeros(mi.Float, dr.width(records.alive))
@@ -264,15 +281,109 @@ class WeightPolicy(ZOrderPolicy):
 
 class AdaptivePolicy(WeightPolicy):
     """Weight times the estimated error of the record's pixel, the classic
-    idea of adaptive antialiasing: paths of pixels whose samples disagree
-    (edges, sharp shadow edges, noise) go before those of pixels that look
-    settled. The error is the relative standard error of the pixel's mean
-    (at most one, and one until two samples have ended there), so a camera
-    sample, whose pixel's error is not looked up, keys as in ``weight``.
-    It changes the order only: every planned sample is still traced."""
+    idea of adaptive antialiasing: pixels whose samples disagree (edges,
+    sharp shadow edges, noise) get more samples, and their paths go first.
+
+    Samples: the first pass takes every pixel once; each later pass takes
+    every pixel once more and as many samples again: evenly in the first
+    ``even_passes``, then spread by each pixel's estimated noise so far
+    (:mod:`timebound.allocation`), the noisy pixels' extra samples first.
+    Each of a pixel's m samples in a later pass weighs 1/m on the film (a
+    first sample 1/2), so every pass weighs every pixel alike and the image
+    converges to what the other policies converge to. A spread is decided, from the samples
+    finished by then, when its first pass begins, and no wave starts
+    samples past the passes it serves. Where ``spp - 1`` is odd, the last
+    pass takes each pixel once.
+
+    Order: a record's key is its weight times the relative standard error
+    of its pixel's mean (at most one, and one until two samples have ended
+    there); camera samples key as in ``weight``."""
 
     name = "adaptive"
     needs_stats = True
+    #: Samples a later pass takes per pixel it covers, on average.
+    per_pixel = 2
+    #: The most samples a pixel takes in one pass.
+    most_per_pass = 16
+    #: Later passes sampled evenly before the first spread by noise: with
+    #: fewer samples the estimates mislead more than they help (measured in
+    #: BENCHMARKS.md, "adaptive").
+    even_passes = 3
+    #: Each spread serves the passes until this many times as many have
+    #: begun (then ever fewer spreads, as the estimates settle).
+    respread_growth = 1.25
+
+    def prepare(self, width, height, spp, seed):
+        super().prepare(width, height, spp, seed)
+        self._plan_passes(self._visiting_order())
+
+    def plan_single_samples(self, single):
+        order = self._visiting_order()
+        self._plan_passes(order[~np.asarray(single, bool).ravel()[order]])
+
+    def _plan_passes(self, pixels: np.ndarray) -> None:
+        """Plan the later passes over ``pixels`` (in visiting order)."""
+        self._pass_pixels = np.ascontiguousarray(pixels, np.uint32)
+        self.later_pass = self.per_pixel * len(pixels)
+        # Whole passes, and a last one of fewer samples a pixel where they
+        # do not divide the spp.
+        self._full_passes, last = divmod(self.spp - 1, self.per_pixel)
+        self.planned = self.pixel_count + (self.spp - 1) * len(pixels)
+        self._last_per_pixel = last
+        self._later = dr.opaque(mi.UInt32, max(self.later_pass, 1))
+        #: Ranks below this have their pixel decided.
+        self.decided = self.pixel_count
+        self._set_counts(np.full(len(pixels), self.per_pixel, np.int64))
+
+    def _set_counts(self, counts: np.ndarray) -> None:
+        """The pass's table: each pixel's extra samples first (noisiest
+        pixels' share, in visiting order), then every pixel once."""
+        pixels = self._pass_pixels
+        slots = np.concatenate([np.repeat(pixels, counts - 1), pixels])
+        weights = np.concatenate([np.repeat(1.0 / counts, counts - 1), 1.0 / counts])
+        self._slot_pixel = _table(slots if len(slots) else [0])
+        self._slot_weight = dr.copy(mi.Float(weights.astype(np.float32) if len(slots)
+                                             else np.ones(1, np.float32)))
+
+    def plan_births(self, next_rank):
+        if next_rank < self.decided or self.decided >= self.planned:
+            return self.decided
+        # Passes [begun, until) take one table: even, then spread by noise;
+        # a last pass of fewer samples takes each pixel that many times.
+        begun = (self.decided - self.pixel_count) // self.later_pass
+        if begun >= self._full_passes:
+            self._set_counts(np.full(len(self._pass_pixels), self._last_per_pixel, np.int64))
+            self.decided = self.planned
+            return self.decided
+        until = self.even_passes
+        if begun >= self.even_passes:
+            self._set_counts(self.spread(self._pass_pixels))
+            until = max(begun + 1, math.ceil(self.respread_growth * begun))
+        self.decided = min(self.pixel_count + min(until, self._full_passes) * self.later_pass,
+                           self.planned)
+        return self.decided
+
+    def spread(self, pixels: np.ndarray) -> np.ndarray:
+        """Samples for each of ``pixels`` in the next pass."""
+        moments = self.stats.moment_array()
+        scores = noise_scores(moments).ravel()[pixels]
+        return pass_counts(scores, self.later_pass, self.most_per_pass)
+
+    def camera_sample(self, rank):
+        first = rank < self._pixels
+        slot = (rank - self._pixels) % self._later
+        pixel = dr.select(first, _lookup(self._first, rank, first),
+                          dr.gather(mi.UInt32, self._slot_pixel, slot, ~first))
+        # Sample indices unique to the rank: a pixel may take several a pass.
+        return pixel, dr.select(first, 0, 1 + rank - self._pixels)
+
+    def film_weight(self, rank):
+        # A first sample weighs what the average later one does: weighed
+        # more, it would count as more than one sample's worth of noise.
+        first = rank < self._pixels
+        slot = (rank - self._pixels) % self._later
+        return dr.select(first, 1.0 / self.per_pixel,
+                         dr.gather(mi.Float, self._slot_weight, slot, ~first))
 
     def priority(self, records):
         return super().priority(records) * self.stats.relative_error(records.pos)
@@ -362,7 +473,14 @@ def plans_single_samples(policy: Policy) -> bool:
     """Whether a policy maps ranks to samples as the built-in ones do, so
     that :meth:`Policy.plan_single_samples` changes its plan (a policy with
     a ``camera_sample`` of its own keeps every sample)."""
-    return type(policy).camera_sample in (Policy.camera_sample, PixelMajor.camera_sample)
+    return type(policy).camera_sample in (Policy.camera_sample, PixelMajor.camera_sample,
+                                          AdaptivePolicy.camera_sample)
+
+
+def weighs_samples(policy: Policy) -> bool:
+    """Whether a policy gives its camera samples weights of their own
+    (:meth:`Policy.film_weight`), which the records then carry."""
+    return type(policy).film_weight is not Policy.film_weight
 
 
 def resolve_policy(policy) -> Policy:

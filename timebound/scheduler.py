@@ -31,7 +31,7 @@ from .integrators.records import Records, record_type
 from .integrators.wave import (CameraSetup, WaveSettings, run_wave, spawn_camera_records,
                                splat_paths, trace_paths)
 from .options import RenderOptions
-from .policies import plans_single_samples, resolve_policy
+from .policies import plans_single_samples, resolve_policy, weighs_samples
 from .pool import Pool
 from .report import Report
 
@@ -53,8 +53,9 @@ class WaveStages:
 
     def spawn(self, rank: mi.UInt32) -> Records:
         pixel, sample = self.policy.camera_sample(rank)
+        weight = self.policy.film_weight(rank) if self.settings.film_weights else None
         return spawn_camera_records(self.scene, self.camera, pixel, sample, rank,
-                                    self.settings)
+                                    self.settings, weight)
 
     def bounce(self, records: Records):
         return run_wave(self.scene, records, self.settings, self.stats)
@@ -155,10 +156,11 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
                             ambient=whitted and "ambient" in needs.classic_terms,
                             background=options.background,
                             split_delta=split_delta, cutoff=options.cutoff,
+                            film_weights=weighs_samples(policy),
                             filtered_shadows=whitted and "straight-through" in needs.classic_terms)
     capacity = options.pool_capacity
     largest_wave = min(options.wave_size or capacity, capacity)
-    pool = Pool.acquire(capacity, record_type(split_delta))
+    pool = Pool.acquire(capacity, record_type(split_delta, settings.film_weights))
     report = Report(budget=budget, width=width, height=height, spp=spp,
                     samples_planned=total, policy=getattr(policy, "name", type(policy).__name__),
                     shadows=options.shadows, style=options.style,
@@ -171,14 +173,16 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
     kernel = reconstruct.film_kernel(film.rfilter())
     guided = method in reconstruct.GUIDED
     needs_stats = getattr(policy, "needs_stats", False)
-    stats = PixelStats(width, height, film.crop_offset()) if guided or needs_stats else None
+    stats = (PixelStats(width, height, film.crop_offset(), primary=guided)
+             if guided or needs_stats else None)
     if needs_stats:
         policy.stats = stats
     planner = Planner(id(scene), options.shadows, capacity, largest_wave, deadline,
                       whole_paths=getattr(policy, "whole_paths", False), pixels=width * height,
                       later_pass=policy.later_pass,
                       reconstruction=reconstruct.fallbacks(options.reconstruct, method),
-                      features=stats is not None)
+                      features=("" if stats is None else
+                                "features" if stats.records_primary else "moments"))
 
     stages = WaveStages(scene, camera, policy, block, settings, stats)
     policy.set_budget(budget, planner.subset.per_lane)
@@ -196,7 +200,7 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
     next_rank = 0
     with _Interrupt() as interrupt, kernels:
         while not interrupt.requested:
-            n_camera = min(capacity - pool.n_alive, total - next_rank)
+            n_camera = min(capacity - pool.n_alive, policy.plan_births(next_rank) - next_rank)
             if pool.n_alive + n_camera == 0:
                 break
             plan = planner.plan(pool.n_alive, n_camera, deadline - time.perf_counter(),
