@@ -29,6 +29,8 @@ Studies:
 * ``deadline``: renders under budgets from 20 ms to 2 s with warm kernels, on
   an idle machine and with a second process busy on one core: overshoot and
   the share of the budget used.
+* ``hole-filling``: renders whose first pass a tiny budget cuts, their
+  holes left black, filled by plain pull-push and by the capped ``fill``.
 """
 
 from __future__ import annotations
@@ -46,7 +48,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import accumulation, stress
+from . import accumulation, fill_study, stress
 
 ROOT = Path(__file__).resolve().parents[1]
 BENCHMARKS_MD = ROOT / "BENCHMARKS.md"
@@ -650,7 +652,7 @@ def write_section(name: str, body: str, command: str) -> None:
 STUDIES = {"equal-spp": equal_spp, "profile": profile, "specialize": specialize,
            "selection": selection, "load": load, "accumulation": accumulation.study,
            "stress": stress.study,
-           "deadline": deadline, "error": error}
+           "deadline": deadline, "error": error, "hole-filling": fill_study.study}
 
 
 #: The processes a study starts (one method or scene each): worker and its arguments.
@@ -674,7 +676,8 @@ STEPS = {"equal-spp": lambda rounds: rounds * len(EQUAL_SPP_METHODS),
          "accumulation": lambda rounds: len(accumulation.RATIOS),
          "stress": lambda rounds: len(stress.CASES),
          "deadline": lambda rounds: rounds * 2 * len(DEADLINE_SCENES),
-         "error": lambda rounds: len(ERROR_METHODS)}
+         "error": lambda rounds: len(ERROR_METHODS),
+         "hole-filling": lambda rounds: len(fill_study.cells())}
 #: ``--full``: the real study (rounds, reps); the defaults take minutes.
 FULL = (5, 5)
 

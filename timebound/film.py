@@ -5,7 +5,8 @@ them black, they are filled from their traced neighbours by pull-push
 (Gortler et al. 1996): the weighted image is averaged down a pyramid until
 every cell has weight, then the coarse levels fill the holes of the finer
 ones on the way back up. Traced pixels keep their values exactly. It runs
-inside the budget, in float32.
+inside the budget, in float32. :func:`capped_pull_push` spreads each traced
+pixel as if no brighter than the upper quartile of them.
 """
 
 from __future__ import annotations
@@ -113,3 +114,41 @@ def _first_level(traced: np.ndarray, colours: np.ndarray, h: int, w: int):
     sums = np.stack([np.bincount(cell, colours[:, k], h1 * w1)
                      for k in range(colours.shape[1])], axis=-1)
     return _clamped(sums.reshape(h1, w1, -1).astype(np.float32), count)
+
+
+#: :func:`capped_pull_push` spreads each traced pixel no brighter than this
+#: quantile of the traced pixels' luminance.
+FILL_CAP_QUANTILE = 0.75
+#: Traced pixels the quantile is taken from, at most (a regular subsample).
+FILL_CAP_SAMPLE = 1 << 14
+_LUMINANCE = np.array([0.212671, 0.715160, 0.072169], np.float32)
+
+
+def capped_pull_push(image: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """The pixels of zero weight of ``image`` (H x W x C, C >= 3, already
+    normalised) filled by pull-push from the traced ones, each spread as if
+    its luminance were at most the upper quartile of theirs (RGB scaled,
+    other channels kept); traced pixels keep their values.
+
+    Why the cap: under relMSE a hole made brighter than it is costs without
+    bound, one made darker at most about one. Spread as it is, one bright
+    sample (a highlight, the light itself, a first sample's outlier) paints
+    its neighbourhood many times too bright: on Tachyon's ``sc98.dat`` with
+    12% of the pixels traced, plain pull-push scored 0.36, holes left black
+    0.29, capped 0.20 (BENCHMARKS.md, "hole-filling")."""
+    covered = weights > 0
+    if covered.all() or not covered.any():
+        return image
+    image = np.asarray(image, np.float32)
+    luminance = np.maximum(image[..., :3] @ _LUMINANCE, 0.0)
+    traced = luminance[covered]
+    step = max(1, len(traced) // FILL_CAP_SAMPLE)
+    cap = float(np.quantile(traced[::step], FILL_CAP_QUANTILE))
+    bright = luminance > cap
+    if not bright.any():
+        return pull_push(image, weights)
+    sources = image.copy()
+    sources[..., :3][bright] *= (cap / luminance[bright])[:, None]
+    filled = pull_push(sources, weights)
+    np.copyto(filled, image, where=covered[..., None])
+    return filled

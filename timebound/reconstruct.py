@@ -31,7 +31,7 @@ import drjit as dr
 import mitsuba as mi
 import numpy as np
 
-from .film import pull_push
+from .film import capped_pull_push, pull_push
 
 METHODS = ("auto", "none", "fill", "filter", "oidn")
 #: Methods that read the per-pixel features and moments.
@@ -153,7 +153,7 @@ def reconstruct(method: str, tensor: np.ndarray, weights: np.ndarray,
     if method == "none" or not covered.any():
         return tensor
     if method == "fill":
-        return pull_push(tensor, weights) if not covered.all() else tensor
+        return capped_pull_push(tensor, weights)
     # A guided method makes RGB (holes included) itself: fill the rest only.
     out = np.array(tensor, dtype=np.float32, copy=True)
     if out.shape[-1] > 3 and not covered.all():

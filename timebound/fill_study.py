@@ -1,0 +1,74 @@
+"""The hole-filling study: what filling the untraced pixels does to relMSE.
+
+Renders cut short by tiny budgets (a first pass unfinished) are filled in
+three ways from the same traced pixels: left black, plain pull-push, and
+:func:`timebound.film.capped_pull_push` (the ``fill`` method). Comparing
+them on the same renders leaves the timing of the renders out of the
+comparison.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+SHARED = ROOT.parent / "shared" / "scenes"
+#: (scene file, its parameters, budget in seconds): budgets at which the
+#: first pass is cut, on the scenes of the error study and a larger Cornell box.
+CELLS = (("scenes/cornell-box.xml", {"res": "256"}, 0.015),
+         ("scenes/cornell-box.xml", {"res": "256"}, 0.02),
+         ("scenes/env-lit.xml", {}, 0.01),
+         ("scenes/env-lit.xml", {}, 0.015),
+         ("scenes/two-spheres.xml", {}, 0.01),
+         ("scenes/two-spheres.xml", {}, 0.015),
+         (str(SHARED / "spd" / "teapot.nff"), {}, 0.035),
+         (str(SHARED / "spd" / "teapot.nff"), {}, 0.05),
+         (str(SHARED / "tachyon" / "sc98.dat"), {}, 0.03),
+         (str(SHARED / "tachyon" / "sc98.dat"), {}, 0.05),
+         (str(SHARED / "tachyon" / "sc98.dat"), {}, 0.1))
+
+
+def cells() -> list:
+    """The cells whose scene file is here (the classic ones need shared/)."""
+    return [cell for cell in CELLS if (ROOT / cell[0]).exists()]
+
+
+def study(rounds: int, reps: int, progress=print, ref_spp: int = 512) -> str:
+    import timebound
+    from timebound import metrics
+    from timebound.film import capped_pull_push, pull_push
+    from timebound.reference import load_scene_file, reference
+
+    seeds = max(3, rounds * reps)
+    lines = [f"Renders under a budget that cuts the first pass (`reconstruct='fill'`, "
+             f"after `timebound.warmup`), {seeds} seeds a cell; the holes of each render "
+             f"left black, filled by plain pull-push, and by the pull-push that caps each "
+             f"traced pixel at the upper quartile of their luminance (`fill`). Median "
+             f"relMSE against Mitsuba `path` at {ref_spp} spp; coverage: the share of "
+             f"pixels traced.", "",
+             "| scene | budget (s) | coverage | black | plain pull-push | capped (`fill`) |",
+             "|---|---|---|---|---|---|"]
+    for name, params, budget in cells():
+        path = ROOT / name
+        progress(f"hole filling: {path.name} at {budget:g} s")
+        scene = load_scene_file(path, params)
+        max_depth = timebound.api.scene_options(scene).get("max_depth", -1)
+        ref, _ = reference(path, spp=ref_spp, max_depth=max_depth, params=params)
+        timebound.warmup(scene, reconstruct="fill")
+        errors = {"black": [], "plain": [], "capped": []}
+        shares = []
+        for seed in range(seeds):
+            result = timebound.render(scene, budget=budget, spp=4096, seed=seed,
+                                      reconstruct="fill")
+            raw = np.ascontiguousarray(result.raw[..., :3])
+            weights = result.coverage.astype(np.float32)
+            shares.append(result.coverage.mean())
+            for method, image in (("black", raw), ("plain", pull_push(raw, weights)),
+                                  ("capped", capped_pull_push(raw, weights))):
+                errors[method].append(metrics.relmse(image, ref))
+        label = " ".join([f"`{path.name}`"] + [f"{k}={v}" for k, v in params.items()])
+        lines.append(f"| {label} | {budget:g} | {np.median(shares):.2f} | "
+                     + " | ".join(f"{np.median(errors[m]):.4g}" for m in errors) + " |")
+    return "\n".join(lines)
