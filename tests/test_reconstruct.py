@@ -295,3 +295,19 @@ def test_warmup_compiles_the_kernel_that_fills_a_filters_holes(monkeypatch):
                                   progress=_interrupt_after_first_wave())
     assert result.report.samples_traced == 300 and len(in_render) == 2
     assert in_render[1] == ahead
+
+
+def test_a_guided_result_keeps_well_sampled_pixels_within_reach_of_their_estimate():
+    from types import SimpleNamespace
+    film = np.full((1, 4, 3), 0.5, np.float32)
+    image = np.array([[[0.52] * 3, [2.0] * 3, [2.0] * 3, [0.0] * 3]], np.float32)
+    # Reach 0.1 in luminance for pixels 0, 1 and 3; pixel 2 has too few samples.
+    guides = SimpleNamespace(reach=mi.Float([0.1, 0.1, np.inf, 0.1]), shape=(1, 4))
+    out = reconstruct.within_reach(image, film, guides)
+    y = out @ LUMINANCE
+    assert np.array_equal(out[0, 0], image[0, 0])      # within reach: untouched
+    assert y[0, 1] == pytest.approx(0.6, rel=1e-5)      # brought back to 0.5 + 0.1
+    assert np.array_equal(out[0, 2], image[0, 2])      # too few samples to judge
+    assert np.array_equal(out[0, 3], film[0, 3])       # black result: the estimate
+    unbounded = SimpleNamespace(reach=mi.Float([np.inf] * 4), shape=(1, 4))
+    assert reconstruct.within_reach(image, film, unbounded) is image

@@ -4,8 +4,9 @@ best image, inside the same budget.
 At short budgets the error of a render is noise, not missing pixels, so the
 raw estimate is rarely the best answer. Methods, in order of cost:
 * ``none``: the raw estimate (pixels without a sample stay black);
-* ``fill``: untraced pixels filled from their neighbours (pull-push); traced
-  pixels keep their estimate: the unbiased image;
+* ``fill``: untraced pixels filled from their neighbours (pull-push, each
+  traced pixel spread as if no brighter than the upper quartile of them);
+  traced pixels keep their estimate: the unbiased image;
 * ``filter``: an edge-avoiding a-trous wavelet filter (Dammertz et al. 2010,
   with the variance-guided luminance weight of Schied et al.'s SVGF), in
   Dr.Jit, guided by the camera rays' albedo, normal and distance, its
@@ -13,6 +14,8 @@ raw estimate is rarely the best answer. Methods, in order of cost:
   the samples converge);
 * ``oidn``: Intel Open Image Denoise (``pyoidn``, CPU, HDR, with albedo and
   normal), on the box-filtered estimate, then the film's own filter;
+  both guided methods keep each pixel with many samples within a few
+  standard errors of its estimate (:func:`within_reach`);
 * ``auto``: under a deadline, :func:`plan` picks before the first wave the
   method whose cost fits the budget, and :func:`finish` checks the result
   against the noise estimated from the per-pixel variance, falling back to a
@@ -32,6 +35,7 @@ import mitsuba as mi
 import numpy as np
 
 from .film import capped_pull_push, pull_push
+from .integrators.features import LUMINANCE
 
 METHODS = ("auto", "none", "fill", "filter", "oidn")
 #: Methods that read the per-pixel features and moments.
@@ -40,9 +44,12 @@ GUIDED = ("filter", "oidn")
 #: the budget, and the filter when its cost is at most FILTER_SHARE: the rest
 #: is for rays. (At 30%, the filter was refused where it paid most: on
 #: the 128x128 Cornell box at 20 ms it costs 5-6 ms and gives a fifth of the
-#: error of the samples that time would trace instead.)
+#: error of the samples that time would trace instead. At 50%, it was
+#: refused on the 512x512 teapot.nff and sc98.dat at 0.1 s, where its 54
+#: and 57 ms would have given 5x and 1.5x less error than filling holes in
+#: the whole budget; at 66%, on env-lit.xml at 20 ms, it gave 8% more.)
 OIDN_SHARE = 0.3
-FILTER_SHARE = 0.5
+FILTER_SHARE = 0.6
 #: ... and OIDN only when the rest of the budget is predicted to trace this
 #: many samples a pixel (on sparser input it paints blotches), the filter
 #: only when it is predicted to trace FILTER_MIN_SPP: with a tenth of the
@@ -164,7 +171,30 @@ def reconstruct(method: str, tensor: np.ndarray, weights: np.ndarray,
         out[..., :3] = blur(denoise_oidn(guides), kernel)
     else:
         raise ValueError(f"reconstruct: expected one of {', '.join(METHODS)}, got {method!r}")
+    out[..., :3] = within_reach(out[..., :3], tensor[..., :3], guides)
     return out
+
+
+def within_reach(image: np.ndarray, film: np.ndarray, guides: "Guides") -> np.ndarray:
+    """``image`` (a guided result, H x W x 3) with the luminance of each
+    pixel brought back within ``guides.reach`` of the film's (RGB scaled;
+    a pixel with none left takes the film's value). With many samples a
+    pixel's own mean is known to a few standard errors, and a result
+    farther off is the denoiser's bias: OIDN lit the Cornell box's ceiling
+    beside the light (83% of its error in 1% of the pixels; 4x the filter's
+    error at 1 s), and this bound takes its error there from 0.0021 to
+    0.00046. With fewer samples the standard error is itself too uncertain
+    (heavy-tailed samples that happen to agree): bounded from 8 samples,
+    OIDN's error on sc98.dat at 1 s rose 16%."""
+    reach = np.array(guides.reach, dtype=np.float32).reshape(guides.shape)
+    if not np.isfinite(reach).any():
+        return image
+    y = image @ LUMINANCE
+    y_film = film @ LUMINANCE
+    target = np.clip(y, y_film - reach, y_film + reach)
+    scale = target / np.where(y > 0, y, 1.0)
+    out = np.where((y > 0)[..., None], image * scale[..., None], film)
+    return np.where((target == y)[..., None], image, out).astype(np.float32)
 
 
 # ---- What guided methods read ----------------------------------------------
@@ -175,7 +205,8 @@ class Guides:
     packed four floats a pixel so that a filter tap is two packet gathers:
     ``color4``: the estimate divided by the albedo (so that the filter blurs
     lighting, not texture) and whether the pixel has a sample; ``guide4``:
-    the shading normal and the distance. ``variance``: of the demodulated
+    the shading normal and the distance. ``reach``: how far a guided result
+    may move each pixel's luminance (:func:`within_reach`). ``variance``: of the demodulated
     luminance of each pixel's mean, from the pixel's own samples once it has
     OWN_VARIANCE_SAMPLES, pooled over its 3x3 neighbours before (one or two
     samples say nothing alone). ``albedo``, ``normal``, ``mean``: what OIDN
@@ -192,10 +223,10 @@ class Guides:
         # sum of the squared (normalised) filter weights, in x and in y.
         film_share = 1.0 if kernel is None else float(np.sum(kernel ** 2)) ** 2
         (self.color4, self.guide4, self.variance, self.albedo, self.normal, self.mean,
-         self.noise) = _prepare(color, stats.primary, stats.moments, self.width,
-                                self.height, film_share)
+         self.noise, self.reach) = _prepare(color, stats.primary, stats.moments, self.width,
+                                            self.height, film_share)
         dr.eval(self.color4, self.guide4, self.variance, self.albedo, self.normal, self.mean,
-                self.noise)
+                self.noise, self.reach)
 
     def estimated_relmse(self) -> float:
         """The relMSE that the raw image's noise alone is expected to have
@@ -219,6 +250,11 @@ class Guides:
 
 #: Samples from which a pixel's own variance replaces its neighbourhood's.
 OWN_VARIANCE_SAMPLES = 8
+#: A guided result keeps the luminance of each pixel with TRUSTED_SAMPLES
+#: samples or more within TRUSTED_REACH standard errors of the film's
+#: estimate there (:func:`within_reach`).
+TRUSTED_SAMPLES = 32
+TRUSTED_REACH = 3.0
 #: Samples a 3x3 neighbourhood needs for its own variance estimate; with
 #: fewer, the image's typical relative variance (each pixel's capped at
 #: MAX_RELATIVE_VARIANCE, so that a few fireflies do not set it).
@@ -288,7 +324,10 @@ def _prepare(color, primary, moments, width, height, film_share):
     color4 = _pack(mi.Vector4f(irradiance.x, irradiance.y, irradiance.z,
                                dr.select(has, 1.0, 0.0)), idx)
     guide4 = _pack(mi.Vector4f(normal.x, normal.y, normal.z, distance), idx)
-    return (color4, guide4, var_mean / (y_demod * y_demod), demod, normal, mean, noise)
+    # How far a guided result may take a well-sampled pixel's luminance.
+    reach = dr.select(samples >= TRUSTED_SAMPLES,
+                      TRUSTED_REACH * dr.sqrt(film_share * var_mean), dr.inf)
+    return (color4, guide4, var_mean / (y_demod * y_demod), demod, normal, mean, noise, reach)
 
 
 def _pack(v: mi.Vector4f, idx: mi.Int32) -> mi.Float:
