@@ -534,6 +534,9 @@ def finish(requested: str, planned: str, reason: str, tensor: np.ndarray, weight
 
     cold = False
     if requested != "auto" or planned not in GUIDED:
+        if (planned == "fill" and not (weights > 0).all()
+                and costs("fill").predict(weights.size) > time_left):
+            planned, reason = "none", "no time left to fill the holes"
         image, _ = run(planned)
         return image, Reconstruction(planned, reason, time.perf_counter() - t0, estimate,
                                      cold, times)
