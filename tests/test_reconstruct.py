@@ -338,5 +338,11 @@ def test_a_first_wave_that_leaves_no_time_to_fill_is_traced_and_its_holes_left_b
                                          0.0005, lambda kind: cost(key, kind))
         assert done.method == "none" and "no time left" in done.reason
         assert np.array_equal(image, tensor)
+        _, done = reconstruct.finish("auto", "fill", "planned", tensor, weights, None,
+                                     0.0005, lambda kind: cost(key, kind))
+        assert done.method == "none"
+        _, done = reconstruct.finish("auto", "fill", "planned", tensor, weights, None,
+                                     0.5, lambda kind: cost(key, kind))
+        assert done.method == "fill"
     finally:
         forget(key)

@@ -181,11 +181,13 @@ def within_reach(image: np.ndarray, film: np.ndarray, guides: "Guides") -> np.nd
     a pixel with none left takes the film's value). With many samples a
     pixel's own mean is known to a few standard errors, and a result
     farther off is the denoiser's bias: OIDN lit the Cornell box's ceiling
-    beside the light (83% of its error in 1% of the pixels; 4x the filter's
-    error at 1 s), and this bound takes its error there from 0.0021 to
-    0.00046. With fewer samples the standard error is itself too uncertain
-    (heavy-tailed samples that happen to agree): bounded from 8 samples,
-    OIDN's error on sc98.dat at 1 s rose 16%."""
+    beside the light (83% of its error in 1% of the pixels). In the error
+    study (BENCHMARKS.md) its relMSE there at 1 s fell from 0.0020 to
+    0.00043, the filter's, bounded from 32 samples; at 0.25 s renders with
+    fewer than 32 beside the light kept the bias (0.0026 against 0.0008),
+    hence 16. With fewer samples still the standard error is itself too
+    uncertain (heavy-tailed samples that happen to agree): bounded from 8,
+    OIDN came out worse on sc98.dat at 1 s in a trial."""
     reach = np.array(guides.reach, dtype=np.float32).reshape(guides.shape)
     if not np.isfinite(reach).any():
         return image
@@ -253,7 +255,7 @@ OWN_VARIANCE_SAMPLES = 8
 #: A guided result keeps the luminance of each pixel with TRUSTED_SAMPLES
 #: samples or more within TRUSTED_REACH standard errors of the film's
 #: estimate there (:func:`within_reach`).
-TRUSTED_SAMPLES = 32
+TRUSTED_SAMPLES = 16
 TRUSTED_REACH = 3.0
 #: Samples a 3x3 neighbourhood needs for its own variance estimate; with
 #: fewer, the image's typical relative variance (each pixel's capped at
@@ -532,19 +534,27 @@ def finish(requested: str, planned: str, reason: str, tensor: np.ndarray, weight
         times[method] = time.perf_counter() - t + (t_inputs if method in GUIDED else 0.0)
         return image, change
 
+    def unbiased(why: str):
+        """The unbiased estimate, its holes filled where that still fits
+        (a first wave may have been planned without time to fill)."""
+        if (not (weights > 0).all() and costs("fill").predict(weights.size)
+                > time_left - (time.perf_counter() - t0)):
+            method, why = "none", why + "; no time left to fill the holes"
+        else:
+            method = "fill"
+        return run(method)[0], Reconstruction(method, why, time.perf_counter() - t0, estimate,
+                                              cold, times)
+
     cold = False
+    if planned == "fill":
+        return unbiased(reason)
     if requested != "auto" or planned not in GUIDED:
-        if (planned == "fill" and not (weights > 0).all()
-                and costs("fill").predict(weights.size) > time_left):
-            planned, reason = "none", "no time left to fill the holes"
         image, _ = run(planned)
         return image, Reconstruction(planned, reason, time.perf_counter() - t0, estimate,
                                      cold, times)
     if estimate < NOISE_FLOOR:
-        return run("fill")[0], Reconstruction(
-            "fill", f"estimated noise (relMSE {estimate:.1e}) below {NOISE_FLOOR:.0e}: a "
-            f"filter would add more bias than it removes", time.perf_counter() - t0, estimate,
-            cold, times)
+        return unbiased(f"estimated noise (relMSE {estimate:.1e}) below {NOISE_FLOOR:.0e}: a "
+                        f"filter would add more bias than it removes")
     refused = []
     for method in fallbacks(requested, planned):
         if method == "oidn" and guides.sparse():
@@ -564,9 +574,7 @@ def finish(requested: str, planned: str, reason: str, tensor: np.ndarray, weight
                                          cold, times)
         refused.append(f"{method} moved the image by {change:.1e} (relMSE), more than "
                        f"{MAX_CHANGE:g} times the estimated noise {estimate:.1e}")
-    image, _ = run("fill")
-    return image, Reconstruction("fill", "; ".join(refused) + ": the unbiased estimate kept",
-                                 time.perf_counter() - t0, estimate, cold, times)
+    return unbiased("; ".join(refused) + ": the unbiased estimate kept")
 
 
 def _oidn_ready_now(method: str) -> None:
