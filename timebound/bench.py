@@ -31,6 +31,8 @@ Studies:
   the share of the budget used.
 * ``hole-filling``: renders whose first pass a tiny budget cuts, their
   holes left black, filled by plain pull-push and by the capped ``fill``.
+* ``adaptive``: the ``adaptive`` policy against ``weight`` at equal spp,
+  complete renders: where the samples go, apart from how fast.
 """
 
 from __future__ import annotations
@@ -48,7 +50,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import accumulation, fill_study, stress
+from . import accumulation, adaptive_study, fill_study, stress
 
 ROOT = Path(__file__).resolve().parents[1]
 BENCHMARKS_MD = ROOT / "BENCHMARKS.md"
@@ -652,7 +654,8 @@ def write_section(name: str, body: str, command: str) -> None:
 STUDIES = {"equal-spp": equal_spp, "profile": profile, "specialize": specialize,
            "selection": selection, "load": load, "accumulation": accumulation.study,
            "stress": stress.study,
-           "deadline": deadline, "error": error, "hole-filling": fill_study.study}
+           "deadline": deadline, "error": error, "hole-filling": fill_study.study,
+           "adaptive": adaptive_study.study}
 
 
 #: The processes a study starts (one method or scene each): worker and its arguments.
@@ -677,7 +680,8 @@ STEPS = {"equal-spp": lambda rounds: rounds * len(EQUAL_SPP_METHODS),
          "stress": lambda rounds: len(stress.CASES),
          "deadline": lambda rounds: rounds * 2 * len(DEADLINE_SCENES),
          "error": lambda rounds: len(ERROR_METHODS),
-         "hole-filling": lambda rounds: len(fill_study.cells())}
+         "hole-filling": lambda rounds: len(fill_study.cells()),
+         "adaptive": lambda rounds: len(adaptive_study.SCENES)}
 #: ``--full``: the real study (rounds, reps); the defaults take minutes.
 FULL = (5, 5)
 
