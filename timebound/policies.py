@@ -290,10 +290,10 @@ class AdaptivePolicy(WeightPolicy):
     (:mod:`timebound.allocation`), the noisy pixels' extra samples first.
     Each of a pixel's m samples in a later pass weighs 1/m on the film (a
     first sample 1/2), so every pass weighs every pixel alike and the image
-    converges to what the other policies converge to. A spread is decided, from the samples
-    finished by then, when its first pass begins, and no wave starts
-    samples past the passes it serves. Where ``spp - 1`` is odd, the last
-    pass takes each pixel once.
+    converges to what the other policies converge to. A spread is decided,
+    from the samples finished by then, when its first pass begins, and no
+    wave starts samples past the passes it serves. Where ``spp - 1`` is
+    odd, the last pass takes each pixel once.
 
     Order: a record's key is its weight times the relative standard error
     of its pixel's mean (at most one, and one until two samples have ended
@@ -305,9 +305,10 @@ class AdaptivePolicy(WeightPolicy):
     per_pixel = 2
     #: The most samples a pixel takes in one pass.
     most_per_pass = 16
-    #: Later passes sampled evenly before the first spread by noise: with
-    #: fewer samples the estimates mislead more than they help (measured in
-    #: BENCHMARKS.md, "adaptive").
+    #: Later passes sampled evenly before the first spread by noise: spread
+    #: from the first later pass on, the estimates of so few samples misled
+    #: more than they helped (in a trial, 24% more error on the Cornell box
+    #: at 9 spp; BENCHMARKS.md, "adaptive", has the policy as it is).
     even_passes = 3
     #: Each spread serves the passes until this many times as many have
     #: begun (then ever fewer spreads, as the estimates settle).
