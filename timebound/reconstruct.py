@@ -183,11 +183,11 @@ def within_reach(image: np.ndarray, film: np.ndarray, guides: "Guides") -> np.nd
     farther off is the denoiser's bias: OIDN lit the Cornell box's ceiling
     beside the light (83% of its error in 1% of the pixels). In the error
     study (BENCHMARKS.md) its relMSE there at 1 s fell from 0.0020 to
-    0.00043, the filter's, bounded from 32 samples; at 0.25 s renders with
-    fewer than 32 beside the light kept the bias (0.0026 against 0.0008),
-    hence 16. With fewer samples still the standard error is itself too
-    uncertain (heavy-tailed samples that happen to agree): bounded from 8,
-    OIDN came out worse on sc98.dat at 1 s in a trial."""
+    0.00044, the filter's 0.00045. In a run bounded from 32 samples, renders
+    at 0.25 s with fewer beside the light kept the bias (0.0026 against
+    0.0008), hence 16. With fewer samples still the standard error is itself
+    too uncertain (heavy-tailed samples that happen to agree): bounded from
+    8, OIDN came out worse on sc98.dat at 1 s in a trial."""
     reach = np.array(guides.reach, dtype=np.float32).reshape(guides.shape)
     if not np.isfinite(reach).any():
         return image
