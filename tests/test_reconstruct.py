@@ -313,24 +313,14 @@ def test_a_guided_result_keeps_well_sampled_pixels_within_reach_of_their_estimat
     assert reconstruct.within_reach(image, film, unbounded) is image
 
 
-def test_a_first_wave_that_leaves_no_time_to_fill_is_traced_and_its_holes_left_black():
-    """Where the hole filling's reserve leaves no room for a first wave, a
-    wave without it beats a black image; the fill, no longer fitting, is
-    then skipped."""
+def test_holes_are_left_black_when_filling_them_no_longer_fits():
+    """The unbiased estimate skips a fill that would overrun the deadline
+    (asked for, or as auto's fallback), and fills where it fits."""
     from timebound.costmodel import LinearCost
     from timebound.planner import _costs, forget
-    pixels, key = 1_000_000, "no-time-to-fill"
+    key = "no-time-to-fill"
     try:
-        _costs[(key, "paths")] = LinearCost(fixed=1e-3, per_lane=1e-7, samples=3)
-        _costs[(key, "finish-deferred")] = LinearCost(fixed=1e-4, per_lane=0.0, samples=3)
-        _costs[(key, "fill")] = LinearCost(fixed=0.0, per_lane=1e-8, samples=3)   # 10 ms
-        planner = Planner(key, "deferred", 1 << 16, 1 << 16, deadline=1.0, whole_paths=True,
-                          pixels=pixels)
-        # 11.5 ms: a wave of whole paths fits only without the fill's 10 ms.
-        first = planner.plan(0, pixels, 0.0115, remaining=4 * pixels, next_rank=0)
-        assert first.lanes >= 256
-        later = planner.plan(0, pixels, 0.0115, remaining=4 * pixels, next_rank=first.lanes)
-        assert later.lanes == 0      # once something is traced, its holes are filled
+        _costs[(key, "fill")] = LinearCost(fixed=0.0, per_lane=1e-8, samples=3)   # 1 ms
         weights = np.zeros((100, 1000), np.float32)
         weights[:, :10] = 1.0
         tensor = np.ones((100, 1000, 3), np.float32) * weights[..., None]

@@ -1,8 +1,8 @@
 """The hole-filling study: what filling the untraced pixels does to relMSE.
 
 Renders cut short by tiny budgets (a first pass unfinished) are filled in
-three ways from the same traced pixels: left black, plain pull-push, and
-:func:`timebound.film.capped_pull_push` (the ``fill`` method). Comparing
+three ways from the same traced pixels: left black, plain pull-push (the
+``fill`` method), and :func:`timebound.film.capped_pull_push`. Comparing
 them on the same renders leaves the timing of the renders out of the
 comparison.
 """
@@ -44,11 +44,11 @@ def study(rounds: int, reps: int, progress=print, ref_spp: int = 512) -> str:
     seeds = max(3, rounds * reps)
     lines = [f"Renders under a budget that cuts the first pass (`reconstruct='fill'`, "
              f"after `timebound.warmup`), {seeds} seeds a cell; the holes of each render "
-             f"left black, filled by plain pull-push, and by the pull-push that caps each "
-             f"traced pixel at the upper quartile of their luminance (`fill`). Median "
+             f"left black, filled by plain pull-push (`fill`), and by the pull-push that caps "
+             f"each traced pixel at the upper quartile of their luminance. Median "
              f"relMSE against Mitsuba `path` at {ref_spp} spp; coverage: the share of "
              f"pixels traced.", "",
-             "| scene | budget (s) | coverage | black | plain pull-push | capped (`fill`) |",
+             "| scene | budget (s) | coverage | black | plain pull-push (`fill`) | capped |",
              "|---|---|---|---|---|---|"]
     for name, params, budget in cells():
         path = ROOT / name

@@ -5,8 +5,9 @@ them black, they are filled from their traced neighbours by pull-push
 (Gortler et al. 1996): the weighted image is averaged down a pyramid until
 every cell has weight, then the coarse levels fill the holes of the finer
 ones on the way back up. Traced pixels keep their values exactly. It runs
-inside the budget, in float32. :func:`capped_pull_push` spreads each traced
-pixel as if no brighter than the upper quartile of them.
+inside the budget, in float32. :func:`capped_pull_push`, which spreads each
+traced pixel as if no brighter than the upper quartile of them, is a
+candidate the hole-filling study measures; ``fill`` does not use it yet.
 """
 
 from __future__ import annotations
@@ -135,7 +136,9 @@ def capped_pull_push(image: np.ndarray, weights: np.ndarray) -> np.ndarray:
     sample (a highlight, the light itself, a first sample's outlier) paints
     its neighbourhood many times too bright: on Tachyon's ``sc98.dat`` with
     12% of the pixels traced, plain pull-push scored 0.36, holes left black
-    0.29, capped 0.20 (BENCHMARKS.md, "hole-filling")."""
+    0.29, capped 0.20 (BENCHMARKS.md, "hole-filling"). Not yet ``fill``:
+    used there, its time (a quantile, a copy) outran the fill's reserve and
+    the deadline's p99 at 20 ms rose above 5 ms."""
     covered = weights > 0
     if covered.all() or not covered.any():
         return image

@@ -203,13 +203,7 @@ class Planner:
             # unfinished.
             lanes = fitting(self.finish.reserve(0) + self.reserve_after(self.pixels))
             if next_rank + lanes < self.pixels:
-                whole_image = lanes
                 lanes = fitting(self.finish.reserve(0) + self.reserve_after(next_rank))
-                if lanes < MIN_WAVE and next_rank == 0:
-                    # Nothing traced yet: a wave that leaves no time to fill
-                    # its holes beats a black image (reconstruct.finish then
-                    # leaves them black).
-                    lanes = whole_image
             if m.samples < 3:
                 lanes = min(lanes, PROBE_WAVE << (2 * m.samples))
             if lanes < MIN_WAVE and not (lanes == remaining and lanes >= 2):

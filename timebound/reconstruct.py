@@ -4,9 +4,8 @@ best image, inside the same budget.
 At short budgets the error of a render is noise, not missing pixels, so the
 raw estimate is rarely the best answer. Methods, in order of cost:
 * ``none``: the raw estimate (pixels without a sample stay black);
-* ``fill``: untraced pixels filled from their neighbours (pull-push, each
-  traced pixel spread as if no brighter than the upper quartile of them);
-  traced pixels keep their estimate: the unbiased image;
+* ``fill``: untraced pixels filled from their neighbours (pull-push); traced
+  pixels keep their estimate: the unbiased image;
 * ``filter``: an edge-avoiding a-trous wavelet filter (Dammertz et al. 2010,
   with the variance-guided luminance weight of Schied et al.'s SVGF), in
   Dr.Jit, guided by the camera rays' albedo, normal and distance, its
@@ -34,7 +33,7 @@ import drjit as dr
 import mitsuba as mi
 import numpy as np
 
-from .film import capped_pull_push, pull_push
+from .film import pull_push
 from .integrators.features import LUMINANCE
 
 METHODS = ("auto", "none", "fill", "filter", "oidn")
@@ -44,12 +43,13 @@ GUIDED = ("filter", "oidn")
 #: the budget, and the filter when its cost is at most FILTER_SHARE: the rest
 #: is for rays. (At 30%, the filter was refused where it paid most: on
 #: the 128x128 Cornell box at 20 ms it costs 5-6 ms and gives a fifth of the
-#: error of the samples that time would trace instead. At 50%, it was
-#: refused on the 512x512 teapot.nff and sc98.dat at 0.1 s, where its 54
-#: and 57 ms would have given 5x and 1.5x less error than filling holes in
-#: the whole budget; at 66%, on env-lit.xml at 20 ms, it gave 8% more.)
+#: error of the samples that time would trace instead. At 50% it is refused
+#: on the 512x512 teapot.nff and sc98.dat at 0.1 s, where its 54 and 57 ms
+#: gave 5x and 1.5x less error than filling holes in the whole budget; 60%
+#: was tried together with a costlier fill, and the two broke the deadline
+#: at 20 ms: not yet measured alone.)
 OIDN_SHARE = 0.3
-FILTER_SHARE = 0.6
+FILTER_SHARE = 0.5
 #: ... and OIDN only when the rest of the budget is predicted to trace this
 #: many samples a pixel (on sparser input it paints blotches), the filter
 #: only when it is predicted to trace FILTER_MIN_SPP: with a tenth of the
@@ -160,7 +160,7 @@ def reconstruct(method: str, tensor: np.ndarray, weights: np.ndarray,
     if method == "none" or not covered.any():
         return tensor
     if method == "fill":
-        return capped_pull_push(tensor, weights)
+        return pull_push(tensor, weights) if not covered.all() else tensor
     # A guided method makes RGB (holes included) itself: fill the rest only.
     out = np.array(tensor, dtype=np.float32, copy=True)
     if out.shape[-1] > 3 and not covered.all():
