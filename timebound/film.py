@@ -137,8 +137,8 @@ def capped_pull_push(image: np.ndarray, weights: np.ndarray) -> np.ndarray:
     its neighbourhood many times too bright: on Tachyon's ``sc98.dat`` with
     12% of the pixels traced, plain pull-push scored 0.36, holes left black
     0.29, capped 0.20 (BENCHMARKS.md, "hole-filling"). Not yet ``fill``:
-    used there, its time (a quantile, a copy) outran the fill's reserve and
-    the deadline's p99 at 20 ms rose above 5 ms."""
+    used there, the deadline's p99 at 20 ms rose above 5 ms (6.8-7.1 ms in
+    short runs; 1.6 ms with plain pull-push), why not yet known."""
     covered = weights > 0
     if covered.all() or not covered.any():
         return image
