@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .integrators.features import LUMINANCE
+
 
 def coverage(weights: np.ndarray) -> np.ndarray:
     """Which pixels received sample weight (H x W bool)."""
@@ -122,7 +124,6 @@ def _first_level(traced: np.ndarray, colours: np.ndarray, h: int, w: int):
 FILL_CAP_QUANTILE = 0.75
 #: Traced pixels the quantile is taken from, at most (a regular subsample).
 FILL_CAP_SAMPLE = 1 << 14
-_LUMINANCE = np.array([0.212671, 0.715160, 0.072169], np.float32)
 
 
 def capped_pull_push(image: np.ndarray, weights: np.ndarray) -> np.ndarray:
@@ -143,7 +144,7 @@ def capped_pull_push(image: np.ndarray, weights: np.ndarray) -> np.ndarray:
     if covered.all() or not covered.any():
         return image
     image = np.asarray(image, np.float32)
-    luminance = np.maximum(image[..., :3] @ _LUMINANCE, 0.0)
+    luminance = np.maximum(image[..., :3] @ LUMINANCE, 0.0)
     traced = luminance[covered]
     step = max(1, len(traced) // FILL_CAP_SAMPLE)
     cap = float(np.quantile(traced[::step], FILL_CAP_QUANTILE))

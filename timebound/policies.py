@@ -370,9 +370,13 @@ class AdaptivePolicy(WeightPolicy):
         scores = noise_scores(moments).ravel()[pixels]
         return pass_counts(scores, self.later_pass, self.most_per_pass)
 
+    def _pass_slot(self, rank):
+        """Whether each rank is of the first pass, and its slot in the
+        later passes' table."""
+        return rank < self._pixels, (rank - self._pixels) % self._later
+
     def camera_sample(self, rank):
-        first = rank < self._pixels
-        slot = (rank - self._pixels) % self._later
+        first, slot = self._pass_slot(rank)
         pixel = dr.select(first, _lookup(self._first, rank, first),
                           dr.gather(mi.UInt32, self._slot_pixel, slot, ~first))
         # Sample indices unique to the rank: a pixel may take several a pass.
@@ -381,8 +385,7 @@ class AdaptivePolicy(WeightPolicy):
     def film_weight(self, rank):
         # A first sample weighs what the average later one does: weighed
         # more, it would count as more than one sample's worth of noise.
-        first = rank < self._pixels
-        slot = (rank - self._pixels) % self._later
+        first, slot = self._pass_slot(rank)
         return dr.select(first, 1.0 / self.per_pixel,
                          dr.gather(mi.Float, self._slot_weight, slot, ~first))
 

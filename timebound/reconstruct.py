@@ -536,7 +536,7 @@ def finish(requested: str, planned: str, reason: str, tensor: np.ndarray, weight
 
     def unbiased(why: str):
         """The unbiased estimate, its holes filled where that still fits
-        (a first wave may have been planned without time to fill)."""
+        (a last wave slower than planned may have taken the fill's time)."""
         if (not (weights > 0).all() and costs("fill").predict(weights.size)
                 > time_left - (time.perf_counter() - t0)):
             method, why = "none", why + "; no time left to fill the holes"
