@@ -173,6 +173,59 @@ def test_the_planner_reserves_the_reconstruction():
     assert fill.reserve_after(0) == 0.0
 
 
+def test_the_filter_reserves_the_fill_of_pixels_without_their_own_sample():
+    """The film's filter may cover every pixel with its neighbours' weight
+    long before each has a sample of its own: the fill of the film is then
+    not needed, but the filter still fills its holes."""
+    pixels = 10_000
+    for method, keeps_fill in (("filter", True), ("oidn", False)):
+        p = Planner("reserve-test", "deferred", 1 << 16, 1 << 16, deadline=1.0, pixels=pixels,
+                    reconstruction=method)
+        p.covered = True
+        assert (p.reserve_after(0) > p.reserve_after(pixels)) == keeps_fill
+
+
+def _models(**per_lane):
+    """Cost models of the given kinds (seconds per lane, no fixed part)."""
+    from timebound.costmodel import LinearCost
+    return lambda kind: LinearCost(fixed=0.0, per_lane=per_lane[kind.split("+")[0]], samples=3)
+
+
+def test_auto_plans_the_filter_only_with_time_for_its_samples_and_their_holes():
+    """A 10 ms budget, 1000 pixels, the filter 4 ms: planned where the rest
+    traces a quarter of a pass, counting the time to fill the holes where
+    the rest would not trace a whole pass."""
+    pixels = 1000
+    fast = _models(paths=1e-6, filter=4e-6, fill=3e-6, oidn=1.0)      # a pass: 1 ms
+    assert reconstruct.plan("auto", 0.01, pixels, fast)[0] == "filter"
+    # A pass: 10 ms. After the filter and a 2.5 ms fill, 0.3 of a pass.
+    slow = _models(paths=1e-5, filter=4e-6, fill=2.5e-6, oidn=1.0)
+    assert reconstruct.plan("auto", 0.01, pixels, slow)[0] == "filter"
+    # After the filter and a 4 ms fill, 0.15 of a pass.
+    slower_fill = _models(paths=1e-5, filter=4e-6, fill=4e-6, oidn=1.0)
+    method, why = reconstruct.plan("auto", 0.01, pixels, slower_fill)
+    assert method == "fill" and "would not trace 0.25 samples a pixel" in why
+
+
+def test_a_first_wave_is_traced_even_where_it_leaves_no_time_to_fill():
+    """Where keeping the fill's time would leave no wave, the first wave is
+    traced without it (samples beat none); a later wave is not."""
+    from timebound.planner import MIN_WAVE
+    from timebound.costmodel import LinearCost
+    pixels = 100_000
+    p = Planner("first-wave-test", "deferred", 1 << 16, 1 << 16, deadline=1.0, pixels=pixels,
+                reconstruction="fill", whole_paths=True)
+    p.paths = LinearCost(fixed=0.0, per_lane=1e-6, samples=3)
+    p.finish = LinearCost(fixed=0.0, per_lane=0.0, samples=3)
+    p.fill = LinearCost(fixed=0.01, per_lane=0.0, samples=3)      # 10 ms
+    first = p.plan(0, 0, 0.0105, remaining=pixels, next_rank=0)
+    assert first.lanes >= MIN_WAVE
+    assert p.plan(0, 0, 0.0105, remaining=pixels, next_rank=first.lanes).lanes == 0
+    # With time for both, the fill's is kept.
+    assert (p.plan(0, 0, 0.020, remaining=pixels, next_rank=0).lanes
+            == p.paths.lanes_within(0.020 - p.fill.reserve(pixels)))
+
+
 def test_the_film_is_covered_once_every_pixel_has_weight():
     from timebound.film import block_covers_film
     for rfilter, covered in (("box", False), ("gaussian", True)):
@@ -193,7 +246,7 @@ def test_auto_refuses_a_reconstruction_that_moves_the_image_more_than_the_noise(
     """A filter that doubles the image adds far more bias than it removes
     noise: auto must notice from the estimated noise and keep the unbiased
     estimate."""
-    monkeypatch.setattr(reconstruct, "atrous", lambda guides: 2.0 * guides.image(guides.mean))
+    monkeypatch.setattr(reconstruct, "atrous", lambda guides: (2.0 * guides.mean, None))
     monkeypatch.setattr(reconstruct, "oidn_available", lambda: False)
     scene = shipped("cornell-box.xml", res=32, spp=4)
     result = timebound.render(scene, budget=5.0, spp=16)
@@ -299,18 +352,30 @@ def test_warmup_compiles_the_kernel_that_fills_a_filters_holes(monkeypatch):
 
 def test_a_guided_result_keeps_well_sampled_pixels_within_reach_of_their_estimate():
     from types import SimpleNamespace
-    film = np.full((1, 4, 3), 0.5, np.float32)
-    image = np.array([[[0.52] * 3, [2.0] * 3, [2.0] * 3, [0.0] * 3]], np.float32)
+    film = np.full((4, 3), 0.5, np.float32)
+    image = np.array([[0.52] * 3, [2.0] * 3, [2.0] * 3, [0.0] * 3], np.float32)
     # Reach 0.1 in luminance for pixels 0, 1 and 3; pixel 2 has too few samples.
-    guides = SimpleNamespace(reach=mi.Float([0.1, 0.1, np.inf, 0.1]), shape=(1, 4))
-    out = reconstruct.within_reach(image, film, guides)
+    guides = SimpleNamespace(reach=mi.Float([0.1, 0.1, np.inf, 0.1]), film=mi.Color3f(film.T))
+    out = np.array(reconstruct.within_reach(mi.Color3f(image.T), guides)).T
     y = out @ LUMINANCE
-    assert np.array_equal(out[0, 0], image[0, 0])      # within reach: untouched
-    assert y[0, 1] == pytest.approx(0.6, rel=1e-5)      # brought back to 0.5 + 0.1
-    assert np.array_equal(out[0, 2], image[0, 2])      # too few samples to judge
-    assert np.array_equal(out[0, 3], film[0, 3])       # black result: the estimate
-    unbounded = SimpleNamespace(reach=mi.Float([np.inf] * 4), shape=(1, 4))
-    assert reconstruct.within_reach(image, film, unbounded) is image
+    assert np.array_equal(out[0], image[0])      # within reach: untouched
+    assert y[1] == pytest.approx(0.6, rel=1e-5)   # brought back to 0.5 + 0.1
+    assert np.array_equal(out[2], image[2])      # too few samples to judge
+    assert np.array_equal(out[3], film[3])       # black result: the estimate
+
+
+def test_the_change_counts_only_pixels_with_samples():
+    """relative_change is the relMSE of the result against the film over
+    the pixels with samples of their own, the darker value standing for
+    the reference."""
+    from types import SimpleNamespace
+    film = np.array([[1.0] * 3, [0.0] * 3, [0.2] * 3], np.float32)
+    image = np.array([[1.1] * 3, [5.0] * 3, [0.1] * 3], np.float32)
+    guides = SimpleNamespace(film=mi.Color3f(film.T),
+                             noise=mi.Vector2f([0.0, 0.0, 0.0], [1.0, 0.0, 1.0]))
+    change = reconstruct.relative_change(mi.Color3f(image.T), guides)
+    expected = (0.1 ** 2 / (1.0 + 0.01) + 0.1 ** 2 / (0.01 + 0.01)) / 2
+    assert change == pytest.approx(expected, rel=1e-5)
 
 
 def test_holes_are_left_black_when_filling_them_no_longer_fits():

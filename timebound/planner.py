@@ -101,6 +101,7 @@ class Planner:
         methods = (reconstruction,) if isinstance(reconstruction, str) else tuple(reconstruction)
         self.fill = cost(scene_key, "fill") if methods != ("none",) else None
         self.guided = [cost(scene_key, m) for m in methods if m in _SCENE_FREE]
+        self.fills_holes = "filter" in methods
         self.in_place = self.cost("in_place")
         self.subset = self.cost("subset")
         self.finish = cost(scene_key, "finish-" + shadows)
@@ -111,9 +112,12 @@ class Planner:
         ``traced`` camera samples were traced: every guided method planned
         (``reconstruction``: a method or a sequence of them, tried in turn),
         and hole filling while the samples may not cover the image (one per
-        pixel) and the film was not seen covered."""
+        pixel) and the film was not seen covered, or the filter is planned."""
         reserve = sum(model.reserve(self.pixels) for model in self.guided)
-        if self.fill is not None and traced < self.pixels and not self.covered:
+        # (The filter fills the pixels without a sample of their own, which
+        # the film's filter may have covered with its neighbours' weight.)
+        if (self.fill is not None and traced < self.pixels
+                and (not self.covered or self.fills_holes)):
             reserve += self.fill.reserve(self.pixels)
         return reserve
 
@@ -203,7 +207,12 @@ class Planner:
             # unfinished.
             lanes = fitting(self.finish.reserve(0) + self.reserve_after(self.pixels))
             if next_rank + lanes < self.pixels:
-                lanes = fitting(self.finish.reserve(0) + self.reserve_after(next_rank))
+                with_fill = fitting(self.finish.reserve(0) + self.reserve_after(next_rank))
+                # A first wave too small to launch with that time kept is
+                # traced without it: samples with their holes left black
+                # beat no samples (the fill then runs only if it still fits).
+                if with_fill >= MIN_WAVE or next_rank > 0:
+                    lanes = with_fill
             if m.samples < 3:
                 lanes = min(lanes, PROBE_WAVE << (2 * m.samples))
             if lanes < MIN_WAVE and not (lanes == remaining and lanes >= 2):

@@ -34,7 +34,6 @@ import mitsuba as mi
 import numpy as np
 
 from .film import pull_push
-from .integrators.features import LUMINANCE
 
 METHODS = ("auto", "none", "fill", "filter", "oidn")
 #: Methods that read the per-pixel features and moments.
@@ -83,6 +82,9 @@ class Reconstruction:
     cold: bool = False
     #: Seconds of each method that ran (``auto`` may run one and keep another).
     times: dict = field(default_factory=dict)
+    #: Whether some pixel had no sample of its own: the filter's time then
+    #: includes filling those holes, a fill's cost that its model leaves out.
+    holes: bool = False
 
 
 def oidn_available() -> bool:
@@ -106,11 +108,21 @@ def plan(requested: str, budget: float | None, pixels: int, costs) -> tuple[str,
         return "fill", "no deadline: the unbiased estimate"
     oidn_cost = costs("oidn").reserve(pixels)
     filter_cost = costs("filter").reserve(pixels)
+
+    def samples_after(guided_cost):
+        """Camera samples the budget traces besides a guided method: where
+        they would not take every pixel once, the planner also keeps the
+        time to fill the holes (which the guided method then needs too)."""
+        waves = costs("paths+features")     # (a guided method's waves record them)
+        samples = waves.lanes_within(budget - guided_cost)
+        if samples < pixels:
+            samples = waves.lanes_within(budget - guided_cost - costs("fill").reserve(pixels))
+        return samples
     if not oidn_available():
         why_not = "pyoidn is not installed"
     elif oidn_cost > OIDN_SHARE * budget:
         why_not = f"OIDN's {oidn_cost * 1e3:.1f} ms did not fit {OIDN_SHARE:.0%} of the budget"
-    elif costs("paths").lanes_within(budget - oidn_cost) < OIDN_MIN_SPP * pixels:
+    elif samples_after(oidn_cost) < OIDN_MIN_SPP * pixels:
         why_not = (f"the time left after OIDN's {oidn_cost * 1e3:.1f} ms would not trace "
                    f"{OIDN_MIN_SPP} samples a pixel")
     else:
@@ -118,7 +130,7 @@ def plan(requested: str, budget: float | None, pixels: int, costs) -> tuple[str,
                         f"the budget, with time for {OIDN_MIN_SPP}+ samples a pixel")
     if filter_cost > FILTER_SHARE * budget:
         return "fill", f"not even the filter's {filter_cost * 1e3:.1f} ms fit; {why_not}"
-    if costs("paths").lanes_within(budget - filter_cost) < FILTER_MIN_SPP * pixels:
+    if samples_after(filter_cost) < FILTER_MIN_SPP * pixels:
         return "fill", (f"the time left after the filter's {filter_cost * 1e3:.1f} ms would "
                         f"not trace {FILTER_MIN_SPP:g} samples a pixel; {why_not}")
     return "filter", (f"the filter's predicted {filter_cost * 1e3:.1f} ms fit "
@@ -152,51 +164,76 @@ def blur(image: np.ndarray, kernel: np.ndarray | None) -> np.ndarray:
 
 
 def reconstruct(method: str, tensor: np.ndarray, weights: np.ndarray,
-                guides: "Guides | None", kernel: np.ndarray | None = None) -> np.ndarray:
+                guides: "Guides | None", kernel: np.ndarray | None = None
+                ) -> tuple[np.ndarray, float]:
     """Apply ``method`` to a developed film (H x W x C, C >= 3; ``weights``:
     the film's sample weight per pixel; ``kernel``: :func:`film_kernel`).
-    Channels beyond RGB are filled."""
+    Channels beyond RGB are filled. Returns the image and how far it moved
+    the pixels with samples (:func:`relative_change`; 0 for the unbiased
+    methods, which keep them)."""
     covered = weights > 0
     if method == "none" or not covered.any():
-        return tensor
+        return tensor, 0.0
     if method == "fill":
-        return pull_push(tensor, weights) if not covered.all() else tensor
+        return (pull_push(tensor, weights) if not covered.all() else tensor), 0.0
+    if method == "filter":
+        rgb, reached = atrous(guides)
+    elif method == "oidn":
+        rgb, reached = guides.flat(blur(denoise_oidn(guides), kernel)), None
+    else:
+        raise ValueError(f"reconstruct: expected one of {', '.join(METHODS)}, got {method!r}")
+    # Settled on the device: the holes are filled from settled pixels, and
+    # the change is measured without a copy of the image to numpy.
+    rgb = within_reach(rgb, guides)
+    dr.eval(rgb)    # (so that hole filling is one kernel, compiled ahead)
+    change = relative_change(rgb, guides)
     # A guided method makes RGB (holes included) itself: fill the rest only.
     out = np.array(tensor, dtype=np.float32, copy=True)
     if out.shape[-1] > 3 and not covered.all():
         out[..., 3:] = pull_push(tensor[..., 3:], weights)
-    if method == "filter":
-        out[..., :3] = atrous(guides)
-    elif method == "oidn":
-        out[..., :3] = blur(denoise_oidn(guides), kernel)
-    else:
-        raise ValueError(f"reconstruct: expected one of {', '.join(METHODS)}, got {method!r}")
-    out[..., :3] = within_reach(out[..., :3], tensor[..., :3], guides)
-    return out
+    out[..., :3] = (guides.image(rgb) if reached is None
+                     else fill_holes(rgb, reached, guides.shape))
+    return out, change
 
 
-def within_reach(image: np.ndarray, film: np.ndarray, guides: "Guides") -> np.ndarray:
-    """``image`` (a guided result, H x W x 3) with the luminance of each
-    pixel brought back within ``guides.reach`` of the film's (RGB scaled;
-    a pixel with none left takes the film's value). With many samples a
-    pixel's own mean is known to a few standard errors, and a result
-    farther off is the denoiser's bias: OIDN lit the Cornell box's ceiling
-    beside the light (83% of its error in 1% of the pixels). In the error
-    study (BENCHMARKS.md) its relMSE there at 1 s fell from 0.0020 to
-    0.00044, the filter's 0.00045. In a run bounded from 32 samples, renders
-    at 0.25 s with fewer beside the light kept the bias (0.0026 against
-    0.0008), hence 16. With fewer samples still the standard error is itself
-    too uncertain (heavy-tailed samples that happen to agree): bounded from
-    8, OIDN came out worse on sc98.dat at 1 s in a trial."""
-    reach = np.array(guides.reach, dtype=np.float32).reshape(guides.shape)
-    if not np.isfinite(reach).any():
-        return image
-    y = image @ LUMINANCE
-    y_film = film @ LUMINANCE
-    target = np.clip(y, y_film - reach, y_film + reach)
-    scale = target / np.where(y > 0, y, 1.0)
-    out = np.where((y > 0)[..., None], image * scale[..., None], film)
-    return np.where((target == y)[..., None], image, out).astype(np.float32)
+def within_reach(rgb: mi.Color3f, guides: "Guides") -> mi.Color3f:
+    """``rgb`` (a guided result, one colour a pixel) with the luminance of
+    each pixel brought back within ``guides.reach`` of the film's
+    (``guides.film``; RGB scaled; a pixel with none left takes the film's
+    value). With many samples a pixel's own mean is known to a few
+    standard errors, and a result farther off is the denoiser's bias: OIDN
+    lit the Cornell box's ceiling beside the light (83% of its error in 1%
+    of the pixels). In the error study (BENCHMARKS.md) its relMSE there at
+    1 s fell from 0.0020 to 0.00044, the filter's 0.00045. In a run bounded
+    from 32 samples, renders at 0.25 s with fewer beside the light kept the
+    bias (0.0026 against 0.0008), hence 16. With fewer samples still the
+    standard error is itself too uncertain (heavy-tailed samples that
+    happen to agree): bounded from 8, OIDN came out worse on sc98.dat at
+    1 s in a trial."""
+    y, y_film = mi.luminance(rgb), mi.luminance(guides.film)
+    target = dr.clip(y, y_film - guides.reach, y_film + guides.reach)
+    scaled = dr.select(y > 0, rgb * (target * dr.rcp(dr.maximum(y, 1e-30))), guides.film)
+    return dr.select(target == y, rgb, scaled)
+
+
+def relative_change(rgb: mi.Color3f, guides: "Guides") -> float:
+    """How much reconstruction moved the pixels with samples, in relMSE
+    terms. A filter that removed only noise moves them by about the noise's
+    relMSE; by much more, it added bias (the error of the result is the move
+    less the noise, plus twice what of the noise it kept).
+    Measured on four scenes from 4 to 64 samples a pixel, a result that
+    beat the raw image moved it by at most 1.55 times the estimated noise,
+    and the one that did not (OIDN on the Cornell box at 64) by 2.1."""
+    film = guides.film
+    # The reference is unknown: the darker of the two stands for it, which
+    # errs on the side of refusing.
+    darker = dr.maximum(dr.minimum(rgb, film), 0.0)
+    per_channel = dr.square(rgb - film) * dr.rcp(dr.square(darker) + 0.01)
+    sampled = guides.noise.y > 0
+    total = dr.sum(dr.select(sampled, per_channel.x + per_channel.y + per_channel.z, 0.0))
+    count = dr.sum(dr.select(sampled, 3.0, 0.0))
+    total, count = float(total[0]), float(count[0])
+    return total / count if count else 0.0
 
 
 # ---- What guided methods read ----------------------------------------------
@@ -206,12 +243,13 @@ class Guides:
     Dr.Jit kernel from the film's estimate and the PixelStats sums, and
     packed four floats a pixel so that a filter tap is two packet gathers:
     ``color4``: the estimate divided by the albedo (so that the filter blurs
-    lighting, not texture) and whether the pixel has a sample; ``guide4``:
-    the shading normal and the distance. ``reach``: how far a guided result
-    may move each pixel's luminance (:func:`within_reach`). ``variance``: of the demodulated
-    luminance of each pixel's mean, from the pixel's own samples once it has
-    OWN_VARIANCE_SAMPLES, pooled over its 3x3 neighbours before (one or two
-    samples say nothing alone). ``albedo``, ``normal``, ``mean``: what OIDN
+    lighting, not texture) and the variance of the demodulated luminance of
+    the pixel's mean (-1 where the pixel has no sample), from the pixel's
+    own samples once it has OWN_VARIANCE_SAMPLES, pooled over its 3x3
+    neighbours before (one or two samples say nothing alone); ``guide4``:
+    the shading normal and the distance. ``film``: the film's estimate, one
+    colour a pixel. ``reach``: how far a guided result may move each
+    pixel's luminance (:func:`within_reach`). ``albedo``, ``normal``, ``mean``: what OIDN
     reads (``mean``: the box-filtered estimate). ``kernel``: the film's
     filter (:func:`film_kernel`), which averages the noise of neighbouring
     pixels in the film's estimate."""
@@ -220,15 +258,15 @@ class Guides:
         h, w = stats.height, stats.width
         self.shape = (h, w)
         self.width, self.height = dr.opaque(mi.Int32, w), dr.opaque(mi.Int32, h)
-        color = mi.Color3f(np.ascontiguousarray(film_rgb.reshape(-1, 3).T, np.float32))
+        self.film = color = self.flat(film_rgb)
         # The variance of a pixel of the film: that of a box pixel times the
         # sum of the squared (normalised) filter weights, in x and in y.
         film_share = 1.0 if kernel is None else float(np.sum(kernel ** 2)) ** 2
-        (self.color4, self.guide4, self.variance, self.albedo, self.normal, self.mean,
-         self.noise, self.reach) = _prepare(color, stats.primary, stats.moments, self.width,
+        (self.color4, self.guide4, self.albedo, self.normal, self.mean, self.noise,
+         self.reach) = _prepare(color, stats.primary, stats.moments, self.width,
                                             self.height, film_share)
-        dr.eval(self.color4, self.guide4, self.variance, self.albedo, self.normal, self.mean,
-                self.noise, self.reach)
+        dr.eval(self.color4, self.guide4, self.albedo, self.normal, self.mean, self.noise,
+                self.reach)
 
     def estimated_relmse(self) -> float:
         """The relMSE that the raw image's noise alone is expected to have
@@ -247,9 +285,17 @@ class Guides:
         return bool(dr.any(self.noise.y == 0.0))
 
     def image(self, rgb: mi.Color3f) -> np.ndarray:
-        return np.array(rgb, dtype=np.float32).T.reshape(*self.shape, 3)
+        """One colour a pixel, as H x W x 3."""
+        return np.asarray(dr.ravel(rgb), dtype=np.float32).reshape(*self.shape, 3)
+
+    @staticmethod
+    def flat(image: np.ndarray) -> mi.Color3f:
+        """An H x W x 3 image as one colour a pixel."""
+        return dr.unravel(mi.Color3f, mi.Float(np.ravel(np.asarray(image, np.float32))))
 
 
+#: The variance in ``Guides.color4`` of a pixel without a sample.
+HOLE = -1.0
 #: Samples from which a pixel's own variance replaces its neighbourhood's.
 OWN_VARIANCE_SAMPLES = 8
 #: A guided result keeps the luminance of each pixel with TRUSTED_SAMPLES
@@ -305,6 +351,9 @@ def _prepare(color, primary, moments, width, height, film_share):
     relative = dr.minimum(sample_var * dr.rcp(dr.maximum(dr.square(y_raw), 1e-12)),
                           MAX_RELATIVE_VARIANCE)
     counted = pooled & has & (y_raw > 0)
+    # Made once: the reductions below would each launch the neighbourhood's
+    # gathers again, and the kernel after them a third time.
+    dr.eval(sample_var, pooled, relative, counted)
     n_counted = dr.sum(dr.select(counted, 1.0, 0.0))
     typical = dr.select(n_counted > 0, dr.sum(dr.select(counted, relative, 0.0))
                         * dr.rcp(dr.maximum(n_counted, 1.0)), 1.0)
@@ -324,12 +373,12 @@ def _prepare(color, primary, moments, width, height, film_share):
     # Only pixels with samples of their own take part: where the film has
     # weight from a neighbour's sample only, its value is not demodulated.
     color4 = _pack(mi.Vector4f(irradiance.x, irradiance.y, irradiance.z,
-                               dr.select(has, 1.0, 0.0)), idx)
+                               dr.select(has, var_mean / (y_demod * y_demod), HOLE)), idx)
     guide4 = _pack(mi.Vector4f(normal.x, normal.y, normal.z, distance), idx)
     # How far a guided result may take a well-sampled pixel's luminance.
     reach = dr.select(samples >= TRUSTED_SAMPLES,
                       TRUSTED_REACH * dr.sqrt(film_share * var_mean), dr.inf)
-    return (color4, guide4, var_mean / (y_demod * y_demod), demod, normal, mean, noise, reach)
+    return color4, guide4, demod, normal, mean, noise, reach
 
 
 def _pack(v: mi.Vector4f, idx: mi.Int32) -> mi.Float:
@@ -354,25 +403,24 @@ SIGMA_DISTANCE = 0.1
 SIGMA_LUMINANCE = 4.0
 
 
-def atrous(guides: Guides) -> np.ndarray:
-    """Filter the film's estimate (H x W x 3 out; holes are filled by the
-    filter and, where it cannot reach, by pull-push)."""
-    c4, v = guides.color4, guides.variance
+def atrous(guides: Guides) -> tuple[mi.Color3f, mi.Bool | None]:
+    """Filter the film's estimate: the filtered radiance, one colour a
+    pixel, and the pixels the filter reached (None: all of them); the others
+    are holes, which :func:`fill_holes` fills."""
+    c4 = guides.color4
     for i in range(ITERATIONS):
-        c4, v = _atrous_step(c4, v, guides.guide4, guides.width, guides.height,
-                             dr.opaque(mi.Int32, 1 << i))
-        dr.eval(c4, v)
-    n = dr.width(v)
+        c4 = _atrous_step(c4, guides.guide4, guides.width, guides.height,
+                          dr.opaque(mi.Int32, 1 << i))
+        dr.eval(c4)
+    n = dr.width(c4) // 4
     filtered = dr.gather(mi.Vector4f, c4, dr.arange(mi.UInt32, n))
     # The albedo put back first, then the holes filled from the filtered
     # pixels around them: a hole takes a neighbour's radiance, not one
     # neighbour's lighting times another's albedo.
     radiance = mi.Color3f(filtered.x, filtered.y, filtered.z) * guides.albedo
-    reached = filtered.w > 0
-    dr.eval(radiance, reached)  # (so that hole filling is one kernel, compiled ahead)
-    if dr.all(reached):
-        return guides.image(radiance)
-    return fill_holes(radiance, reached, guides.shape)
+    reached = filtered.w != HOLE
+    dr.eval(radiance, reached)
+    return radiance, (None if dr.all(reached) else reached)
 
 
 #: Known pixels among its eight neighbours from which a hole takes theirs.
@@ -418,7 +466,7 @@ def fill_holes(rgb: mi.Color3f, known: mi.Bool, shape: tuple) -> np.ndarray:
     out = dr.select(take, dr.gather(mi.Color3f, rgb, pick, take), rgb)
     filled = known | take
     dr.eval(out, filled)
-    image = np.array(out, dtype=np.float32).T.reshape(*shape, 3)
+    image = np.asarray(dr.ravel(out), dtype=np.float32).reshape(*shape, 3)
     filled = np.array(filled, dtype=np.float32).reshape(shape)
     return pull_push(image, filled) if not (filled > 0).all() else image
 
@@ -433,51 +481,47 @@ def compile_hole_filling() -> None:
     fill_holes(rgb, known, (2, 2))
 
 
-def _atrous_step(c4, v, guide4, width, height, step):
-    """One level of the transform: every pixel gathers its 3x3 taps at
-    ``step`` pixels' spacing, weighted by the kernel and by how alike the
-    normals, distances and luminances are (a hole takes its neighbours as
-    they are)."""
-    n = dr.width(v)
+def _atrous_step(c4, guide4, width, height, step):
+    """One level of the transform: every pixel with a sample gathers its 3x3
+    taps at ``step`` pixels' spacing, weighted by the kernel and by how
+    alike the normals, distances and luminances are; its variance is carried
+    through. A hole stays one, level after level: it has no guides of its
+    own to stop the filter at edges, and a hole filled at one level would
+    keep that level's noise (its zero normal stops every later level at
+    it). It is filled once the filter is done, from the filtered pixels."""
+    n = dr.width(c4) // 4
     idx = dr.arange(mi.Int32, n)
     x, y = idx % width, idx // width
     p = dr.gather(mi.Vector4f, c4, idx)
     g_p = dr.gather(mi.Vector4f, guide4, idx)
     n_p, z_p = mi.Vector3f(g_p.x, g_p.y, g_p.z), g_p.w
     l_p = mi.luminance(mi.Color3f(p.x, p.y, p.z))
-    center_ok = p.w > 0
     inv_z = dr.rcp(SIGMA_DISTANCE * mi.Float(step) * z_p + 1e-6)
-    inv_l = dr.rcp(SIGMA_LUMINANCE * dr.sqrt(dr.maximum(v, 0.0)) + 1e-10)
+    inv_l = dr.rcp(SIGMA_LUMINANCE * dr.sqrt(dr.maximum(p.w, 0.0)) + 1e-10)
     sum_w, sum_v = mi.Float(0.0), mi.Float(0.0)
     sum_c = mi.Color3f(0.0)
     for dy, ky in _TAPS:
         qy = dr.clip(y + dy * step, 0, height - 1)
         for dx, kx in _TAPS:
-            q = qy * width + dr.clip(x + dx * step, 0, width - 1)
-            c_q = dr.gather(mi.Vector4f, c4, q)
-            g_q = dr.gather(mi.Vector4f, guide4, q)
-            rgb_q = mi.Color3f(c_q.x, c_q.y, c_q.z)
             if dx == 0 and dy == 0:
-                edge = mi.Float(1.0)
+                c_q, edge = p, mi.Float(1.0)
             else:
+                q = qy * width + dr.clip(x + dx * step, 0, width - 1)
+                c_q = dr.gather(mi.Vector4f, c4, q)
+                g_q = dr.gather(mi.Vector4f, guide4, q)
                 w_n = dr.maximum(dr.dot(n_p, mi.Vector3f(g_q.x, g_q.y, g_q.z)), 0.0)
                 for _ in range(NORMAL_SQUARINGS):
                     w_n = w_n * w_n
-                w_zl = dr.exp(-dr.abs(z_p - g_q.w) * inv_z
-                              - dr.abs(l_p - mi.luminance(rgb_q)) * inv_l)
-                edge = dr.select(center_ok, w_n * w_zl, 1.0)
-            wt = kx * ky * c_q.w * edge
+                edge = w_n * dr.exp(-dr.abs(z_p - g_q.w) * inv_z
+                                    - dr.abs(l_p - mi.luminance(mi.Color3f(c_q.x, c_q.y, c_q.z)))
+                                    * inv_l)
+            wt = dr.select(c_q.w != HOLE, kx * ky * edge, 0.0)
             sum_w += wt
-            sum_c += wt * rgb_q
-            sum_v += wt * wt * dr.gather(mi.Float, v, q)
-    ok = sum_w > 0
-    inv = dr.select(ok, dr.rcp(sum_w), 0.0)
-    # A hole stays one, level after level: it has no guides of its own to
-    # stop the filter at edges, and a hole filled at one level would keep
-    # that level's noise (its zero normal stops every later level at it).
-    # It is filled once the filter is done, from the filtered pixels.
-    out = dr.select(ok, mi.Vector4f(sum_c.x * inv, sum_c.y * inv, sum_c.z * inv, p.w), p)
-    return _pack(out, idx), dr.select(ok, sum_v * inv * inv, v)
+            sum_c += wt * mi.Color3f(c_q.x, c_q.y, c_q.z)
+            sum_v += wt * wt * dr.maximum(c_q.w, 0.0)
+    inv = dr.rcp(sum_w)
+    out = mi.Vector4f(sum_c.x * inv, sum_c.y * inv, sum_c.z * inv, sum_v * inv * inv)
+    return _pack(dr.select(p.w != HOLE, out, p), idx)
 
 
 # ---- Open Image Denoise ---------------------------------------------------
@@ -523,14 +567,18 @@ def finish(requested: str, planned: str, reason: str, tensor: np.ndarray, weight
     # check of its result: that is what the planner must reserve.
     t_inputs = time.perf_counter() - t0
     times = {}
+    holes = guides is not None and guides.sparse()
 
-    def run(method, check=False):
+    def done(method, why):
+        return Reconstruction(method, why, time.perf_counter() - t0, estimate, cold, times,
+                              holes)
+
+    def run(method):
         nonlocal cold
         t = time.perf_counter()
         cold |= method == "oidn" and not _oidn_ready
-        image = reconstruct(method, tensor, weights, guides, kernel)
+        image, change = reconstruct(method, tensor, weights, guides, kernel)
         _oidn_ready_now(method)
-        change = relative_change(image, tensor, guides.sampled()) if check else None
         times[method] = time.perf_counter() - t + (t_inputs if method in GUIDED else 0.0)
         return image, change
 
@@ -542,36 +590,34 @@ def finish(requested: str, planned: str, reason: str, tensor: np.ndarray, weight
             method, why = "none", why + "; no time left to fill the holes"
         else:
             method = "fill"
-        return run(method)[0], Reconstruction(method, why, time.perf_counter() - t0, estimate,
-                                              cold, times)
+        return run(method)[0], done(method, why)
 
     cold = False
     if planned == "fill":
         return unbiased(reason)
     if requested != "auto" or planned not in GUIDED:
-        image, _ = run(planned)
-        return image, Reconstruction(planned, reason, time.perf_counter() - t0, estimate,
-                                     cold, times)
+        return run(planned)[0], done(planned, reason)
     if estimate < NOISE_FLOOR:
         return unbiased(f"estimated noise (relMSE {estimate:.1e}) below {NOISE_FLOOR:.0e}: a "
                         f"filter would add more bias than it removes")
     refused = []
     for method in fallbacks(requested, planned):
-        if method == "oidn" and guides.sparse():
+        if method == "oidn" and holes:
             refused.append("OIDN: fewer than one sample in some pixels")
             continue
         # The planner reserved the cautious prediction; the plain one must
         # still fit now that the last wave's misfit is known (less the
-        # inputs, made already, which the model's cost includes).
-        if (costs(method).predict(weights.size) - t_inputs
-                > time_left - (time.perf_counter() - t0)):
+        # inputs, made already, which the model's cost includes). The
+        # filter fills holes as well.
+        predicted = costs(method).predict(weights.size) - t_inputs
+        if holes:
+            predicted += costs("fill").predict(weights.size)
+        if predicted > time_left - (time.perf_counter() - t0):
             refused.append(f"{method}: no time left")
             continue
-        image, change = run(method, check=True)
+        image, change = run(method)
         if change <= MAX_CHANGE * estimate:
-            why = reason if not refused else "; ".join(refused)
-            return image, Reconstruction(method, why, time.perf_counter() - t0, estimate,
-                                         cold, times)
+            return image, done(method, reason if not refused else "; ".join(refused))
         refused.append(f"{method} moved the image by {change:.1e} (relMSE), more than "
                        f"{MAX_CHANGE:g} times the estimated noise {estimate:.1e}")
     return unbiased("; ".join(refused) + ": the unbiased estimate kept")
@@ -580,19 +626,3 @@ def finish(requested: str, planned: str, reason: str, tensor: np.ndarray, weight
 def _oidn_ready_now(method: str) -> None:
     global _oidn_ready
     _oidn_ready |= method == "oidn"
-
-
-def relative_change(image: np.ndarray, raw: np.ndarray, sampled: np.ndarray) -> float:
-    """How much reconstruction moved the pixels with samples, in relMSE
-    terms. A filter that removed only noise moves them by about the noise's
-    relMSE; by much more, it added bias (the error of the result is the move
-    less the noise, plus twice what of the noise it kept).
-    Measured on four scenes from 4 to 64 samples a pixel, a result that
-    beat the raw image moved it by at most 1.55 times the estimated noise,
-    and the one that did not (OIDN on the Cornell box at 64) by 2.1."""
-    keep = sampled > 0
-    new, old = image[..., :3][keep], raw[..., :3][keep]
-    # The reference is unknown: the darker of the two stands for it, which
-    # errs on the side of refusing.
-    darker = np.maximum(np.minimum(new, old), 0.0)
-    return float(np.mean((new - old) ** 2 / (darker ** 2 + 0.01))) if keep.any() else 0.0

@@ -264,10 +264,12 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
         report.reconstruction_time = done.seconds
         report.estimated_relmse = done.estimated_relmse
         warm = not kernels.compiled_since_last()
-        # The fill's cost is learnt only where there were holes to fill.
+        # The fill's cost is learnt only where there were holes to fill, the
+        # filter's only where it filled none (reconstruct.Reconstruction.holes).
         for ran, seconds in done.times.items():
             if (warm and not (done.cold and ran == "oidn") and ran != "none"
-                    and (ran != "fill" or not covered.all())):
+                    and (ran != "fill" or not covered.all())
+                    and (ran != "filter" or not done.holes)):
                 planner.cost(ran).update(width * height, seconds)
         # Every finish refines the model: without paths in flight, its
         # fixed term (settling, developing the film).
