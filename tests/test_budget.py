@@ -118,25 +118,27 @@ def test_one_slow_wave_does_not_set_the_cost_model_but_a_lasting_slowdown_does()
     assert model.predict(1000) > 1.9 * usual
 
 
-def test_capped_fill_keeps_bright_samples_from_painting_dark_holes():
+@pytest.mark.parametrize("share", [0.4, 0.1])     # whole arrays; traced pixels alone
+def test_capped_fill_keeps_bright_samples_from_painting_dark_holes(share):
     """A dim wall (0.05) beside a bright panel (2.0, an eighth of the
-    image), seen through one sample in each of 40% of the pixels, a tenth of
-    the wall's outliers of 20x its value: plain pull-push spreads the
-    outliers and the panel over the wall's holes and scores worse by relMSE
-    than holes left black; the capped fill scores better than both, and no
-    hole comes out brighter than the upper quartile of the traced pixels."""
+    image), seen through one sample in each of ``share`` of the pixels, a
+    tenth of the wall's outliers of 20x its value: plain pull-push spreads
+    the outliers and the panel over the wall's holes and scores worse by
+    relMSE than holes left black; the capped fill scores better than both,
+    and no hole comes out brighter than the upper quartile of the traced
+    pixels."""
     from timebound import metrics
-    from timebound.film import capped_pull_push, pull_push
+    from timebound.film import pull_push
     rng = np.random.default_rng(4)
     truth = np.full((64, 64, 3), 0.05, np.float32)
     truth[:, 56:] = 2.0
     outlier = rng.random((64, 64)) < 0.1
     samples = truth * np.where(outlier, 20.0, 1.0)[..., None]
     samples[:, 56:] = 2.0
-    covered = rng.random((64, 64)) < 0.4
+    covered = rng.random((64, 64)) < share
     raw = np.where(covered[..., None], samples, 0.0).astype(np.float32)
     weights = covered.astype(np.float32)
-    capped, plain = capped_pull_push(raw, weights), pull_push(raw, weights)
+    capped, plain = pull_push(raw, weights, capped=True), pull_push(raw, weights)
     assert np.array_equal(capped[covered], raw[covered])
     errors = {name: metrics.relmse(image, truth)
               for name, image in (("black", raw), ("plain", plain), ("capped", capped))}
@@ -144,3 +146,19 @@ def test_capped_fill_keeps_bright_samples_from_painting_dark_holes():
     luminance = capped @ np.array([0.212671, 0.715160, 0.072169], np.float32)
     cap = np.quantile(luminance[covered], 0.75)
     assert luminance[~covered].max() <= cap * (1 + 1e-5)
+
+
+def test_the_fills_warm_up_takes_every_way_of_pull_push(monkeypatch):
+    """Sparse and dense films, capped and plain: each first call in a
+    process pays numpy's set-up, which a render's budget must not."""
+    from timebound import film
+    seen = set()
+    plain = film.pull_push
+
+    def recorded(image, weights, capped=False):
+        seen.add(((weights > 0).mean() <= film.SPARSE_SHARE, capped, image.shape))
+        return plain(image, weights, capped)
+    monkeypatch.setattr(film, "pull_push", recorded)
+    film.warm_up(20, 30, 4)
+    assert seen == {(sparse, capped, (20, 30, 4)) for sparse in (True, False)
+                    for capped in (True, False)}

@@ -14,6 +14,7 @@ import numpy as np
 
 from .options import RenderOptions
 from . import planner, reconstruct
+from .film import warm_up as film_warm_up
 from .report import Report
 from .scheduler import render_scene
 
@@ -186,7 +187,7 @@ def warmup(scene, **options) -> Report:
     # chosen by the policy's priority; these compile and fault in memory, so
     # the cost model starts afresh for two renders under deadlines, whose
     # waves (full, shrinking and draining) calibrate it.
-    render(scene, spp=spp, **options)
+    developed = render(scene, spp=spp, **options).raw
     render(scene, spp=spp, **{**options, "wave_size": max(1, capacity // 8)})
     # The guided reconstructions that ``auto`` may choose under a deadline:
     # their kernels (and those of waves that record features), and OIDN's
@@ -197,6 +198,8 @@ def warmup(scene, **options) -> Report:
                 render(scene, spp=spp, **{**options, "reconstruct": method})
     if options.get("reconstruct", "auto") in ("auto", "filter"):
         reconstruct.compile_hole_filling()
+    if options.get("reconstruct", "auto") != "none":
+        film_warm_up(*developed.shape)
     # A budget too small for any wave develops an empty film: kernels of
     # their own (a film no wave wrote), 10 ms to compile on a 512x512 image.
     render(scene, spp=spp, budget=1e-4, **options)

@@ -1,8 +1,8 @@
 """The hole-filling study: what filling the untraced pixels does to relMSE.
 
 Renders cut short by tiny budgets (a first pass unfinished) are filled in
-three ways from the same traced pixels: left black, plain pull-push (the
-``fill`` method), and :func:`timebound.film.capped_pull_push`. Comparing
+three ways from the same traced pixels: left black, plain pull-push, and
+the capped pull-push of the ``fill`` method (:func:`timebound.film.pull_push`). Comparing
 them on the same renders leaves the timing of the renders out of the
 comparison.
 """
@@ -38,17 +38,17 @@ def cells() -> list:
 def study(rounds: int, reps: int, progress=print, ref_spp: int = 512) -> str:
     import timebound
     from timebound import metrics
-    from timebound.film import capped_pull_push, pull_push
+    from timebound.film import pull_push
     from timebound.reference import load_scene_file, reference
 
     seeds = max(3, rounds * reps)
     lines = [f"Renders under a budget that cuts the first pass (`reconstruct='fill'`, "
              f"after `timebound.warmup`), {seeds} seeds a cell; the holes of each render "
-             f"left black, filled by plain pull-push (`fill`), and by the pull-push that caps "
+             f"left black, filled by plain pull-push, and by the pull-push that caps (`fill`) "
              f"each traced pixel at the upper quartile of their luminance. Median "
              f"relMSE against Mitsuba `path` at {ref_spp} spp; coverage: the share of "
              f"pixels traced.", "",
-             "| scene | budget (s) | coverage | black | plain pull-push (`fill`) | capped |",
+             "| scene | budget (s) | coverage | black | plain pull-push | capped (`fill`) |",
              "|---|---|---|---|---|---|"]
     for name, params, budget in cells():
         path = ROOT / name
@@ -66,7 +66,7 @@ def study(rounds: int, reps: int, progress=print, ref_spp: int = 512) -> str:
             weights = result.coverage.astype(np.float32)
             shares.append(result.coverage.mean())
             for method, image in (("black", raw), ("plain", pull_push(raw, weights)),
-                                  ("capped", capped_pull_push(raw, weights))):
+                                  ("capped", pull_push(raw, weights, capped=True))):
                 errors[method].append(metrics.relmse(image, ref))
         label = " ".join([f"`{path.name}`"] + [f"{k}={v}" for k, v in params.items()])
         lines.append(f"| {label} | {budget:g} | {np.median(shares):.2f} | "

@@ -5,9 +5,10 @@ them black, they are filled from their traced neighbours by pull-push
 (Gortler et al. 1996): the weighted image is averaged down a pyramid until
 every cell has weight, then the coarse levels fill the holes of the finer
 ones on the way back up. Traced pixels keep their values exactly. It runs
-inside the budget, in float32. :func:`capped_pull_push`, which spreads each
-traced pixel as if no brighter than the upper quartile of them, is a
-candidate the hole-filling study measures; ``fill`` does not use it yet.
+inside the budget, in float32. Capped (as ``fill`` and the filter's holes
+use it), it spreads each traced pixel as if no brighter than the upper
+quartile of them: under relMSE a hole made too bright costs without bound,
+one made too dark at most about one.
 """
 
 from __future__ import annotations
@@ -67,9 +68,20 @@ def _up(color: np.ndarray, h: int, w: int) -> np.ndarray:
 SPARSE_SHARE = 0.2
 
 
-def pull_push(image: np.ndarray, weights: np.ndarray) -> np.ndarray:
+def pull_push(image: np.ndarray, weights: np.ndarray, capped: bool = False) -> np.ndarray:
     """Fill the pixels of zero weight of ``image`` (H x W x C, already
-    normalised) from their neighbours; pixels with weight keep their value."""
+    normalised) from their neighbours; pixels with weight keep their value.
+    ``capped`` (C >= 3): each spreads as if its luminance were at most the
+    FILL_CAP_QUANTILE of the traced pixels' (RGB scaled, other channels
+    kept).
+
+    Why the cap: spread as it is, one bright sample (a highlight, the light
+    itself, a first sample's outlier) paints its neighbourhood many times
+    too bright: on Tachyon's ``sc98.dat`` with 12% of the pixels traced,
+    plain pull-push scored 0.36, holes left black 0.29, capped 0.20
+    (BENCHMARKS.md, "hole-filling"). It is applied to the pixels the fill
+    reads, so it costs the luminance of the traced pixels and a quantile of
+    a few thousand of them, not a copy of the image."""
     covered = weights > 0
     if covered.all() or not covered.any():
         return image
@@ -86,10 +98,17 @@ def pull_push(image: np.ndarray, weights: np.ndarray) -> np.ndarray:
     if sparse:
         traced = np.flatnonzero(covered)
         colours = image.reshape(-1, c)[traced]
-        levels = [_first_level(traced, colours, h, w)]
+        sources = _cap(colours.copy(), colours[:, :3] @ LUMINANCE) if capped else colours
+        levels = [_first_level(traced, sources, h, w)]
     else:
         weight0 = covered.astype(np.float32)
-        levels = [_down(image * weight0[..., None], weight0)]
+        sources = image * weight0[..., None]
+        if capped:
+            luminance = image[..., :3] @ LUMINANCE
+            step = max(1, covered.size // FILL_CAP_SAMPLE)
+            sample = luminance.ravel()[::step][covered.ravel()[::step]]
+            _cap(sources, luminance, sample)
+        levels = [_down(sources, weight0)]
     while max(levels[-1][1].shape) > 1 and not levels[-1][1].all():
         levels.append(_down(*levels[-1]))
     weighted, weight = levels[-1]
@@ -107,6 +126,19 @@ def pull_push(image: np.ndarray, weights: np.ndarray) -> np.ndarray:
     return filled.astype(dtype, copy=False)
 
 
+def warm_up(height: int, width: int, channels: int) -> None:
+    """Run each way of :func:`pull_push` once on an image of this size:
+    the first calls in a process pay numpy's set-up and the page faults of
+    new arrays (a first capped fill of 256x300 took 12 ms, later ones 4),
+    which the first render to fill holes, inside its budget, would pay."""
+    rng = np.random.default_rng(0)
+    image = rng.random((height, width, channels), dtype=np.float32)
+    for share in (SPARSE_SHARE / 2, 0.5):
+        weights = (rng.random((height, width)) < share).astype(np.float32)
+        for capped in (False, True):
+            pull_push(image * weights[..., None], weights, capped=capped and channels >= 3)
+
+
 def _first_level(traced: np.ndarray, colours: np.ndarray, h: int, w: int):
     """The first pull step from the traced pixels alone (flat indices and
     their colours, each of weight one): what :func:`_down` gives."""
@@ -119,40 +151,20 @@ def _first_level(traced: np.ndarray, colours: np.ndarray, h: int, w: int):
     return _clamped(sums.reshape(h1, w1, -1).astype(np.float32), count)
 
 
-#: :func:`capped_pull_push` spreads each traced pixel no brighter than this
+#: A capped pull-push spreads each traced pixel no brighter than this
 #: quantile of the traced pixels' luminance.
 FILL_CAP_QUANTILE = 0.75
 #: Traced pixels the quantile is taken from, at most (a regular subsample).
 FILL_CAP_SAMPLE = 1 << 14
 
 
-def capped_pull_push(image: np.ndarray, weights: np.ndarray) -> np.ndarray:
-    """The pixels of zero weight of ``image`` (H x W x C, C >= 3, already
-    normalised) filled by pull-push from the traced ones, each spread as if
-    its luminance were at most the upper quartile of theirs (RGB scaled,
-    other channels kept); traced pixels keep their values.
-
-    Why the cap: under relMSE a hole made brighter than it is costs without
-    bound, one made darker at most about one. Spread as it is, one bright
-    sample (a highlight, the light itself, a first sample's outlier) paints
-    its neighbourhood many times too bright: on Tachyon's ``sc98.dat`` with
-    12% of the pixels traced, plain pull-push scored 0.36, holes left black
-    0.29, capped 0.20 (BENCHMARKS.md, "hole-filling"). Not yet ``fill``:
-    used there, the deadline's p99 at 20 ms rose above 5 ms (6.8-7.1 ms in
-    short runs; 1.6 ms with plain pull-push), why not yet known."""
-    covered = weights > 0
-    if covered.all() or not covered.any():
-        return image
-    image = np.asarray(image, np.float32)
-    luminance = np.maximum(image[..., :3] @ LUMINANCE, 0.0)
-    traced = luminance[covered]
-    step = max(1, len(traced) // FILL_CAP_SAMPLE)
-    cap = float(np.quantile(traced[::step], FILL_CAP_QUANTILE))
-    bright = luminance > cap
-    if not bright.any():
-        return pull_push(image, weights)
-    sources = image.copy()
-    sources[..., :3][bright] *= (cap / luminance[bright])[:, None]
-    filled = pull_push(sources, weights)
-    np.copyto(filled, image, where=covered[..., None])
-    return filled
+def _cap(colours: np.ndarray, luminance: np.ndarray, sample: np.ndarray | None = None):
+    """Scale the RGB of ``colours`` (... x C, float32, in place) down where
+    ``luminance`` is above the FILL_CAP_QUANTILE of ``sample`` (default: a
+    regular subsample of ``luminance``); returns ``colours``."""
+    if sample is None:
+        sample = luminance.ravel()[::max(1, luminance.size // FILL_CAP_SAMPLE)]
+    if sample.size:
+        cap = float(np.quantile(np.maximum(sample, 0.0), FILL_CAP_QUANTILE))
+        colours[..., :3] *= np.minimum(1.0, cap / np.maximum(luminance, 1e-30))[..., None]
+    return colours

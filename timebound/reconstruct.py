@@ -175,7 +175,7 @@ def reconstruct(method: str, tensor: np.ndarray, weights: np.ndarray,
     if method == "none" or not covered.any():
         return tensor, 0.0
     if method == "fill":
-        return (pull_push(tensor, weights) if not covered.all() else tensor), 0.0
+        return (pull_push(tensor, weights, capped=True) if not covered.all() else tensor), 0.0
     if method == "filter":
         rgb, reached = atrous(guides)
     elif method == "oidn":
@@ -468,7 +468,7 @@ def fill_holes(rgb: mi.Color3f, known: mi.Bool, shape: tuple) -> np.ndarray:
     dr.eval(out, filled)
     image = np.asarray(dr.ravel(out), dtype=np.float32).reshape(*shape, 3)
     filled = np.array(filled, dtype=np.float32).reshape(shape)
-    return pull_push(image, filled) if not (filled > 0).all() else image
+    return pull_push(image, filled, capped=True) if not (filled > 0).all() else image
 
 
 def compile_hole_filling() -> None:
