@@ -80,8 +80,11 @@ def pull_push(image: np.ndarray, weights: np.ndarray, capped: bool = False) -> n
     too bright: on Tachyon's ``sc98.dat`` with 12% of the pixels traced,
     plain pull-push scored 0.36, holes left black 0.29, capped 0.20
     (BENCHMARKS.md, "hole-filling"). It is applied to the pixels the fill
-    reads, so it costs the luminance of the traced pixels and a quantile of
-    a few thousand of them, not a copy of the image."""
+    reads, a channel at a time: at 512x512 it adds under a millisecond to
+    the 4-9 ms of the fill (a first version, on a copy of the image, took
+    19 ms where the plain fill took 9). Capping the pyramid's first level
+    instead, cheaper still, is weaker: a cell that holds an outlier is as
+    bright as the outlier's share of it."""
     covered = weights > 0
     if covered.all() or not covered.any():
         return image
@@ -98,16 +101,18 @@ def pull_push(image: np.ndarray, weights: np.ndarray, capped: bool = False) -> n
     if sparse:
         traced = np.flatnonzero(covered)
         colours = image.reshape(-1, c)[traced]
-        sources = _cap(colours.copy(), colours[:, :3] @ LUMINANCE) if capped else colours
+        sources = colours
+        if capped:
+            luminance = colours[:, :3] @ LUMINANCE
+            sources = _cap(colours.copy(), luminance, luminance)
         levels = [_first_level(traced, sources, h, w)]
     else:
         weight0 = covered.astype(np.float32)
         sources = image * weight0[..., None]
         if capped:
             luminance = image[..., :3] @ LUMINANCE
-            step = max(1, covered.size // FILL_CAP_SAMPLE)
-            sample = luminance.ravel()[::step][covered.ravel()[::step]]
-            _cap(sources, luminance, sample)
+            step = max(1, covered.size // FILL_CAP_SAMPLE)     # (no full-size mask copy)
+            _cap(sources, luminance, luminance.ravel()[::step][covered.ravel()[::step]])
         levels = [_down(sources, weight0)]
     while max(levels[-1][1].shape) > 1 and not levels[-1][1].all():
         levels.append(_down(*levels[-1]))
@@ -158,13 +163,15 @@ FILL_CAP_QUANTILE = 0.75
 FILL_CAP_SAMPLE = 1 << 14
 
 
-def _cap(colours: np.ndarray, luminance: np.ndarray, sample: np.ndarray | None = None):
-    """Scale the RGB of ``colours`` (... x C, float32, in place) down where
-    ``luminance`` is above the FILL_CAP_QUANTILE of ``sample`` (default: a
-    regular subsample of ``luminance``); returns ``colours``."""
-    if sample is None:
-        sample = luminance.ravel()[::max(1, luminance.size // FILL_CAP_SAMPLE)]
+def _cap(colours: np.ndarray, luminance: np.ndarray, traced: np.ndarray) -> np.ndarray:
+    """Scale the RGB of ``colours`` (... x C, in place; ``luminance``: theirs)
+    down to at most the FILL_CAP_QUANTILE of ``traced`` (the traced pixels'
+    luminance); returns ``colours``."""
+    sample = traced[::max(1, traced.size // FILL_CAP_SAMPLE)]
     if sample.size:
-        cap = float(np.quantile(np.maximum(sample, 0.0), FILL_CAP_QUANTILE))
-        colours[..., :3] *= np.minimum(1.0, cap / np.maximum(luminance, 1e-30))[..., None]
+        k = int(FILL_CAP_QUANTILE * (sample.size - 1))
+        cap = max(float(np.partition(sample, k)[k]), 0.0)
+        scale = np.minimum(1.0, cap / np.maximum(luminance, 1e-30))
+        for channel in range(3):        # (a channel at a time: 10x faster strided)
+            colours[..., channel] *= scale
     return colours
