@@ -42,11 +42,11 @@ GUIDED = ("filter", "oidn")
 #: the budget, and the filter when its cost is at most FILTER_SHARE: the rest
 #: is for rays. (At 30%, the filter was refused where it paid most: on
 #: the 128x128 Cornell box at 20 ms it costs 5-6 ms and gives a fifth of the
-#: error of the samples that time would trace instead. At 50% it is refused
-#: on the 512x512 teapot.nff and sc98.dat at 0.1 s, where its 54 and 57 ms
-#: gave 5x and 1.5x less error than filling holes in the whole budget; 60%
-#: was tried together with a costlier fill, and the two broke the deadline
-#: at 20 ms: not yet measured alone.)
+#: error of the samples that time would trace instead. At 50% it was
+#: refused on the 512x512 teapot.nff and sc98.dat at 0.1 s while it took
+#: 54 and 57 ms; with its check in Dr.Jit it takes 35-57 ms there, holes
+#: filled, and is planned. 60% was tried only together with the first
+#: capped fill, whose unwarmed first call broke the deadline at 20 ms.)
 OIDN_SHARE = 0.3
 FILTER_SHARE = 0.5
 #: ... and OIDN only when the rest of the budget is predicted to trace this
