@@ -80,9 +80,10 @@ def pull_push(image: np.ndarray, weights: np.ndarray, capped: bool = False) -> n
     too bright: on Tachyon's ``sc98.dat`` with 12% of the pixels traced,
     plain pull-push scored 0.36, holes left black 0.29, capped 0.20
     (BENCHMARKS.md, "hole-filling"). It is applied to the pixels the fill
-    reads, a channel at a time: at 512x512 it adds under a millisecond to
-    the 4-9 ms of the fill (a first version, on a copy of the image, took
-    19 ms where the plain fill took 9). Capping the pyramid's first level
+    reads, a channel at a time: on a synthetic 512x512 film it adds about
+    1 ms to the fill where a tenth is traced, 3-7 ms where half is (15 ms
+    against 9-12 plain; a first version, on a copy of the image, took 19).
+    Capping the pyramid's first level
     instead, cheaper still, is weaker: a cell that holds an outlier is as
     bright as the outlier's share of it."""
     covered = weights > 0
