@@ -362,6 +362,9 @@ def test_a_guided_result_keeps_well_sampled_pixels_within_reach_of_their_estimat
     assert y[1] == pytest.approx(0.6, rel=1e-5)   # brought back to 0.5 + 0.1
     assert np.array_equal(out[2], image[2])      # too few samples to judge
     assert np.array_equal(out[3], film[3])       # black result: the estimate
+    unbounded = SimpleNamespace(reach=mi.Float([np.inf] * 4), film=guides.film)
+    same = np.array(reconstruct.within_reach(mi.Color3f(image.T), unbounded)).T
+    assert np.array_equal(same, image)
 
 
 def test_the_change_counts_only_pixels_with_samples():

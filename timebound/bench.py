@@ -30,7 +30,7 @@ Studies:
   an idle machine and with a second process busy on one core: overshoot and
   the share of the budget used.
 * ``hole-filling``: renders whose first pass a tiny budget cuts, their
-  holes left black, filled by plain pull-push (``fill``) and capped.
+  holes left black, filled by plain pull-push and by the capped one of ``fill``.
 * ``adaptive``: the ``adaptive`` policy against ``weight`` at equal spp,
   complete renders: where the samples go, apart from how fast.
 """

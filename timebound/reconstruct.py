@@ -4,8 +4,9 @@ best image, inside the same budget.
 At short budgets the error of a render is noise, not missing pixels, so the
 raw estimate is rarely the best answer. Methods, in order of cost:
 * ``none``: the raw estimate (pixels without a sample stay black);
-* ``fill``: untraced pixels filled from their neighbours (pull-push); traced
-  pixels keep their estimate: the unbiased image;
+* ``fill``: untraced pixels filled from their neighbours (pull-push, each
+  traced pixel spread as if no brighter than the upper quartile of them);
+  traced pixels keep their estimate: the unbiased image;
 * ``filter``: an edge-avoiding a-trous wavelet filter (Dammertz et al. 2010,
   with the variance-guided luminance weight of Schied et al.'s SVGF), in
   Dr.Jit, guided by the camera rays' albedo, normal and distance, its
@@ -175,7 +176,7 @@ def reconstruct(method: str, tensor: np.ndarray, weights: np.ndarray,
     if method == "none" or not covered.any():
         return tensor, 0.0
     if method == "fill":
-        return (pull_push(tensor, weights, capped=True) if not covered.all() else tensor), 0.0
+        return pull_push(tensor, weights, capped=True), 0.0
     if method == "filter":
         rgb, reached = atrous(guides)
     elif method == "oidn":
@@ -263,8 +264,8 @@ class Guides:
         # sum of the squared (normalised) filter weights, in x and in y.
         film_share = 1.0 if kernel is None else float(np.sum(kernel ** 2)) ** 2
         (self.color4, self.guide4, self.albedo, self.normal, self.mean, self.noise,
-         self.reach) = _prepare(color, stats.primary, stats.moments, self.width,
-                                            self.height, film_share)
+         self.reach) = _prepare(color, stats.primary, stats.moments, self.width, self.height,
+                                film_share)
         dr.eval(self.color4, self.guide4, self.albedo, self.normal, self.mean, self.noise,
                 self.reach)
 
@@ -468,7 +469,7 @@ def fill_holes(rgb: mi.Color3f, known: mi.Bool, shape: tuple) -> np.ndarray:
     dr.eval(out, filled)
     image = np.asarray(dr.ravel(out), dtype=np.float32).reshape(*shape, 3)
     filled = np.array(filled, dtype=np.float32).reshape(shape)
-    return pull_push(image, filled, capped=True) if not (filled > 0).all() else image
+    return pull_push(image, filled, capped=True)
 
 
 def compile_hole_filling() -> None:
