@@ -162,7 +162,8 @@ def test_the_planner_reserves_the_reconstruction():
     for method in ("filter", "oidn"):
         p = Planner("reserve-test", "deferred", 1 << 16, 1 << 16, deadline=1.0, pixels=pixels,
                     reconstruction=method)
-        assert p.reserve_after(pixels) == pytest.approx(cost(None, method).reserve(pixels))
+        assert p.reserve_after(pixels) == pytest.approx(
+            cost("reserve-test", method, pixels).reserve(pixels))
         assert p.reserve_after(0) > p.reserve_after(pixels)  # and the holes' fill
     none = Planner("reserve-test", "deferred", 1 << 16, 1 << 16, deadline=1.0, pixels=pixels,
                    reconstruction="none")
@@ -171,6 +172,33 @@ def test_the_planner_reserves_the_reconstruction():
     assert fill.reserve_after(pixels) == 0.0 and fill.reserve_after(0) > 0.0
     fill.covered = True           # a wide filter spread the first samples over every pixel
     assert fill.reserve_after(0) == 0.0
+
+
+def test_each_film_size_has_its_own_reconstruction_cost_model():
+    """The filter's and OIDN's cost per pixel is learnt per film size: a
+    fixed part (launches, numpy's set-up) that weighs most on small films
+    is otherwise taken as cost per pixel, and predictions for a small film
+    fall after renders of a large one. The scene does not matter."""
+    from timebound.planner import costs_of, forget
+    small, large = 16_384 + 1, 262_144 + 1          # (sizes no other test renders)
+    try:
+        for method in ("filter", "oidn"):
+            before = cost("scene-a", method, small).predict(small)
+            # A large film's measurements: 21 ms, 8e-8 s a pixel.
+            for _ in range(5):
+                cost("scene-a", method, large).update(large, 0.021)
+            assert cost("scene-a", method, small).predict(small) == before
+            assert cost("scene-b", method, large) is cost("scene-a", method, large)
+            assert cost("scene-a", method, large).predict(large) == pytest.approx(0.021, rel=0.05)
+            assert costs_of("scene-a", small)[method]["samples"] == 0
+            assert costs_of("scene-a", large)[method]["samples"] == 5
+            # A scene's waves keep models of their own.
+            assert cost("scene-a", "paths", small) is not cost("scene-b", "paths", small)
+    finally:
+        from timebound.planner import _costs
+        for key in [k for k in _costs if k[0] in (("film", small), ("film", large))]:
+            del _costs[key]
+        forget("scene-a"), forget("scene-b")
 
 
 def test_the_filter_reserves_the_fill_of_pixels_without_their_own_sample():

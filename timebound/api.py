@@ -192,10 +192,12 @@ def warmup(scene, **options) -> Report:
     # The guided reconstructions that ``auto`` may choose under a deadline:
     # their kernels (and those of waves that record features), and OIDN's
     # device, whose creation is a first call's cost only.
+    # A second, warm render of each measures its cost at this film's size.
     if options.get("reconstruct", "auto") == "auto":
         for method in ("filter", "oidn"):
             if method == "filter" or reconstruct.oidn_available():
                 render(scene, spp=spp, **{**options, "reconstruct": method})
+                render(scene, spp=2, **{**options, "reconstruct": method})
     if options.get("reconstruct", "auto") in ("auto", "filter"):
         reconstruct.compile_hole_filling()
     if options.get("reconstruct", "auto") != "none":
@@ -204,6 +206,10 @@ def warmup(scene, **options) -> Report:
     # their own (a film no wave wrote), 10 ms to compile on a 512x512 image.
     render(scene, spp=spp, budget=1e-4, **options)
     planner.forget(id(scene))
+    if options.get("reconstruct", "auto") == "auto":
+        # auto's short budgets trace waves that record no features (their
+        # holes only filled), which the guided renders below do not calibrate.
+        render(scene, spp=spp, budget=0.05, **{**options, "reconstruct": "fill"})
     render(scene, spp=spp, budget=0.3, **options)
     render(scene, spp=spp, budget=0.1, **options)
     return render(scene, spp=spp, budget=0.05, **options).report

@@ -38,14 +38,19 @@ IN_PLACE_MIN_USE = 0.6
 _costs: dict[tuple, LinearCost] = {}
 
 
-#: Reconstruction methods whose cost depends on the image, not the scene:
-#: one model each for the process.
+#: Reconstruction methods whose cost depends on the film, not the scene: one
+#: model each per film size for the process. (Their fixed part, kernel
+#: launches and numpy's set-up, is a large share on small films, and the model
+#: learns mostly its part per pixel: shared by every size, renders of a
+#: 512x512 film moved the prediction for a 128x128 one from 3.7 to 2.2 ms.)
 _SCENE_FREE = {"filter": default_filter_cost, "oidn": default_oidn_cost}
 
 
-def cost(scene_key, kind: str) -> LinearCost:
+def cost(scene_key, kind: str, pixels: int = 0) -> LinearCost:
+    """The model of a kind of wave or step of the scene keyed ``scene_key``;
+    of a reconstruction, of a film of ``pixels`` pixels."""
     if kind in _SCENE_FREE:
-        return _costs.setdefault((None, kind), _SCENE_FREE[kind]())
+        return _costs.setdefault((("film", pixels), kind), _SCENE_FREE[kind]())
     prior = (default_develop_cost if kind.startswith("finish") or kind == "fill" else
              default_path_cost if kind.startswith("paths") else default_wave_cost)
     return _costs.setdefault((scene_key, kind), prior())
@@ -66,9 +71,11 @@ def rescale(factor: float) -> None:
         model.per_lane *= factor
 
 
-def costs_of(scene_key) -> dict:
+def costs_of(scene_key, pixels: int) -> dict:
+    """What is known of a render's costs: its scene's waves and steps, and
+    the reconstructions of its film's size."""
     return {kind: model.as_dict() for (key, kind), model in _costs.items()
-            if key == scene_key or key is None}
+            if key in (scene_key, ("film", pixels))}
 
 
 @dataclass
@@ -100,7 +107,7 @@ class Planner:
         # methods (filter, OIDN) planned run after it, at every render.
         methods = (reconstruction,) if isinstance(reconstruction, str) else tuple(reconstruction)
         self.fill = cost(scene_key, "fill") if methods != ("none",) else None
-        self.guided = [cost(scene_key, m) for m in methods if m in _SCENE_FREE]
+        self.guided = [self.cost(m) for m in methods if m in _SCENE_FREE]
         self.fills_holes = "filter" in methods
         self.in_place = self.cost("in_place")
         self.subset = self.cost("subset")
@@ -126,7 +133,7 @@ class Planner:
         finishing step."""
         if kind in ("paths", "in_place", "subset"):
             kind += self._suffix
-        return cost(self.key, kind)
+        return cost(self.key, kind, self.pixels)
 
     def observe(self, lanes: int, finished: int) -> None:
         """Learn the share of lanes whose path goes on after a wave."""

@@ -168,7 +168,7 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
                     threads=threads)
 
     def costs(kind):
-        return planner_cost(id(scene), kind)
+        return planner_cost(id(scene), kind, width * height)
     method, reason = reconstruct.plan(options.reconstruct, budget, width * height, costs)
     kernel = reconstruct.film_kernel(film.rfilter())
     guided = method in reconstruct.GUIDED
@@ -281,7 +281,7 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
     report.cold = kernels.compiled
     report.largest_kernel = kernels.largest
     report.record_bytes = pool.record.slot_bytes()
-    report.cost_model = costs_of(id(scene))
+    report.cost_model = costs_of(id(scene), width * height)
     report.elapsed = time.perf_counter() - start
     return RenderOutput(tensor=tensor, report=report, coverage=covered, timeline=snapshots,
                         raw=raw, features=stats)
