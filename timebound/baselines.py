@@ -44,11 +44,17 @@ class SppPlanner:
 
     def __init__(self, scene: mi.Scene, max_depth: int = -1):
         self.integrator = _path(max_depth)
-        mi.render(scene, integrator=self.integrator, spp=1)  # compile
-        t0 = time.perf_counter()
-        dr.eval(mi.render(scene, integrator=self.integrator, spp=4))
-        dr.sync_thread()
-        self.seconds_per_spp = (time.perf_counter() - t0) / 4
+        # The first render of a sample count compiles (its kernel holds the
+        # count): timed, it made a pass of two-spheres.xml take 64 ms where
+        # later ones took 13-15, and the baseline returned black images at 50 ms.
+        mi.render(scene, integrator=self.integrator, spp=1)
+        times = []
+        for _ in range(3):
+            t0 = time.perf_counter()
+            dr.eval(mi.render(scene, integrator=self.integrator, spp=4))
+            dr.sync_thread()
+            times.append((time.perf_counter() - t0) / 4)
+        self.seconds_per_spp = sorted(times)[1]
 
     def __call__(self, scene: mi.Scene, budget: float, seed: int = 0):
         start = time.perf_counter()
