@@ -10,7 +10,7 @@ import mitsuba as mi
 import timebound
 from timebound import metrics, reconstruct
 from timebound.integrators.features import LUMINANCE
-from timebound.planner import Planner, cost
+from timebound.planner import Planner, cost, forget
 
 from conftest import shipped
 
@@ -179,7 +179,7 @@ def test_each_film_size_has_its_own_reconstruction_cost_model():
     fixed part (launches, numpy's set-up) that weighs most on small films
     is otherwise taken as cost per pixel, and predictions for a small film
     fall after renders of a large one. The scene does not matter."""
-    from timebound.planner import costs_of, forget
+    from timebound.planner import costs_of
     small, large = 16_384 + 1, 262_144 + 1          # (sizes no other test renders)
     try:
         for method in ("filter", "oidn"):
@@ -252,6 +252,44 @@ def test_a_first_wave_is_traced_even_where_it_leaves_no_time_to_fill():
     # With time for both, the fill's is kept.
     assert (p.plan(0, 0, 0.020, remaining=pixels, next_rank=0).lanes
             == p.paths.lanes_within(0.020 - p.fill.reserve(pixels)))
+
+
+def test_a_first_wave_is_traced_even_where_the_guided_method_leaves_no_time():
+    """Where the filter's time leaves no first wave, that wave is traced
+    without it; a later wave keeps it."""
+    from timebound.planner import MIN_WAVE
+    from timebound.costmodel import LinearCost
+    pixels = 100_000
+    p = Planner("first-wave-test", "deferred", 1 << 16, 1 << 16, deadline=1.0, pixels=pixels,
+                reconstruction="filter", whole_paths=True)
+    p.paths = LinearCost(fixed=0.0, per_lane=1e-6, samples=3)
+    p.finish = LinearCost(fixed=0.0, per_lane=0.0, samples=3)
+    p.fill = LinearCost(fixed=0.0, per_lane=0.0, samples=3)
+    p.guided = [LinearCost(fixed=0.02, per_lane=0.0, samples=3)]       # 20 ms
+    first = p.plan(0, 0, 0.0105, remaining=pixels, next_rank=0)
+    assert first.lanes >= MIN_WAVE
+    assert p.plan(0, 0, 0.0105, remaining=pixels, next_rank=first.lanes).lanes == 0
+
+
+def test_an_asked_for_filter_that_no_longer_fits_leaves_the_unbiased_estimate():
+    """reconstruct='filter' under a deadline the filter cannot keep: the
+    samples are traced and the unbiased estimate returned, with the reason."""
+    import copy
+    scene = plane_scene()
+    model = cost(id(scene), "filter", 16 * 16)
+    saved = copy.copy(model)
+    try:
+        model.fixed, model.samples = 10.0, 3                    # 10 s
+        report = timebound.render(scene, budget=0.2, spp=64, reconstruct="filter").report
+        assert report.samples_traced > 0
+        assert report.reconstruction in ("fill", "none")
+        assert "asked for, no time left" in report.reconstruction_reason
+        model.fixed = 0.0
+        report = timebound.render(scene, budget=0.2, spp=64, reconstruct="filter").report
+        assert report.reconstruction == "filter"
+    finally:
+        model.__dict__.update(saved.__dict__)
+        forget(id(scene))
 
 
 def test_the_film_is_covered_once_every_pixel_has_weight():
@@ -413,7 +451,7 @@ def test_holes_are_left_black_when_filling_them_no_longer_fits():
     """The unbiased estimate skips a fill that would overrun the deadline
     (asked for, or as auto's fallback), and fills where it fits."""
     from timebound.costmodel import LinearCost
-    from timebound.planner import _costs, forget
+    from timebound.planner import _costs
     key = "no-time-to-fill"
     try:
         _costs[(key, "fill")] = LinearCost(fixed=0.0, per_lane=1e-8, samples=3)   # 1 ms

@@ -203,23 +203,28 @@ class Planner:
         third faster than samples of scattered pixels); where the later
         passes are smaller than the first (pixels planned one sample), the
         first pass ends a wave of its own."""
-        lanes = min(remaining, self.largest_wave)
+        lanes = most = min(remaining, self.largest_wave)
         if self.has_deadline:
             m = self.paths
 
             def fitting(reserve):
-                return min(lanes, m.lanes_within(time_left - reserve),
+                return min(most, m.lanes_within(time_left - reserve),
                            int(SHRINK * time_left / max(m.per_lane, 1e-12)))
             # Hole filling needs time only if this wave leaves the first pass
             # unfinished.
-            lanes = fitting(self.finish.reserve(0) + self.reserve_after(self.pixels))
+            develop = self.finish.reserve(0)
+            lanes = fitting(develop + self.reserve_after(self.pixels))
             if next_rank + lanes < self.pixels:
-                with_fill = fitting(self.finish.reserve(0) + self.reserve_after(next_rank))
+                with_fill = fitting(develop + self.reserve_after(next_rank))
                 # A first wave too small to launch with that time kept is
-                # traced without it: samples with their holes left black
-                # beat no samples (the fill then runs only if it still fits).
+                # traced without it, and one too small beside the guided
+                # method's time without that too: samples with their holes
+                # left black beat no samples (the fill and the method then
+                # run only if they still fit).
                 if with_fill >= MIN_WAVE or next_rank > 0:
                     lanes = with_fill
+                elif lanes < MIN_WAVE:
+                    lanes = fitting(develop)
             if m.samples < 3:
                 lanes = min(lanes, PROBE_WAVE << (2 * m.samples))
             if lanes < MIN_WAVE and not (lanes == remaining and lanes >= 2):

@@ -553,7 +553,8 @@ def fallbacks(requested: str, planned: str) -> tuple[str, ...]:
 
 def finish(requested: str, planned: str, reason: str, tensor: np.ndarray, weights: np.ndarray,
            stats, time_left: float, costs, kernel=None) -> tuple[np.ndarray, Reconstruction]:
-    """Reconstruct the developed film with the planned method. For ``auto``,
+    """Reconstruct the developed film with the planned method, where it
+    still fits the time left (else the unbiased estimate). For ``auto``,
     each of :func:`fallbacks` in turn, keeping the first that passes: not
     when the noise is too low for a filter to help, the samples too sparse
     for OIDN (which needs a sample in every pixel), or the time left too
@@ -593,10 +594,26 @@ def finish(requested: str, planned: str, reason: str, tensor: np.ndarray, weight
             method = "fill"
         return run(method)[0], done(method, why)
 
+    def fits(method) -> bool:
+        """Whether the plain prediction of ``method`` still fits, now that
+        the last wave's misfit is known (the planner reserved the cautious
+        one; the inputs, made already, are part of the model's cost). The
+        filter fills holes as well."""
+        predicted = costs(method).predict(weights.size) - t_inputs
+        if holes and method == "filter":
+            predicted += costs("fill").predict(weights.size)
+        return predicted <= time_left - (time.perf_counter() - t0)
+
     cold = False
     if planned == "fill":
         return unbiased(reason)
-    if requested != "auto" or planned not in GUIDED:
+    if planned not in GUIDED:
+        return run(planned)[0], done(planned, reason)
+    if requested != "auto":
+        # Asked for, a guided method still runs only where the deadline
+        # holds with it (a first wave may have been traced without its time).
+        if not fits(planned):
+            return unbiased(f"{planned}: asked for, no time left: the unbiased estimate kept")
         return run(planned)[0], done(planned, reason)
     if estimate < NOISE_FLOOR:
         return unbiased(f"estimated noise (relMSE {estimate:.1e}) below {NOISE_FLOOR:.0e}: a "
@@ -606,14 +623,7 @@ def finish(requested: str, planned: str, reason: str, tensor: np.ndarray, weight
         if method == "oidn" and holes:
             refused.append("OIDN: fewer than one sample in some pixels")
             continue
-        # The planner reserved the cautious prediction; the plain one must
-        # still fit now that the last wave's misfit is known (less the
-        # inputs, made already, which the model's cost includes). The
-        # filter fills holes as well.
-        predicted = costs(method).predict(weights.size) - t_inputs
-        if holes:
-            predicted += costs("fill").predict(weights.size)
-        if predicted > time_left - (time.perf_counter() - t0):
+        if not fits(method):
             refused.append(f"{method}: no time left")
             continue
         image, change = run(method)
