@@ -40,20 +40,24 @@ def mitsuba_progressive(scene: mi.Scene, budget: float, max_depth: int = -1, see
 
 class SppPlanner:
     """The largest spp that fits a budget, from a measured rate of samples
-    per second (measured once per scene, outside any budget)."""
+    per second (measured once per scene, outside any budget): the time of a
+    1-spp render, which also pays each render's fixed part. A render of more
+    samples in one call costs less a sample, but not in proportion: chosen
+    from the rate of a 4-spp render, 25 spp of ``two-spheres.xml`` overran
+    a 0.25 s budget by 20-35%."""
 
     def __init__(self, scene: mi.Scene, max_depth: int = -1):
         self.integrator = _path(max_depth)
-        # The first render of a sample count compiles (its kernel holds the
-        # count): timed, it made a pass of two-spheres.xml take 64 ms where
+        # The first render compiles (its kernel holds the sample count):
+        # timed, it made a pass of two-spheres.xml take 64 ms where
         # later ones took 13-15, and the baseline returned black images at 50 ms.
         mi.render(scene, integrator=self.integrator, spp=1)
         times = []
         for _ in range(3):
             t0 = time.perf_counter()
-            dr.eval(mi.render(scene, integrator=self.integrator, spp=4))
+            dr.eval(mi.render(scene, integrator=self.integrator, spp=1))
             dr.sync_thread()
-            times.append((time.perf_counter() - t0) / 4)
+            times.append(time.perf_counter() - t0)
         self.seconds_per_spp = sorted(times)[1]
 
     def __call__(self, scene: mi.Scene, budget: float, seed: int = 0):
