@@ -201,6 +201,19 @@ def test_each_film_size_has_its_own_reconstruction_cost_model():
         forget("scene-a"), forget("scene-b")
 
 
+def test_warm_up_measures_the_guided_methods_at_the_films_size():
+    """auto plans from the filter's and OIDN's models of this film's size:
+    warm-up measures both there, whichever auto then picks."""
+    scene = plane_scene(res=24)                    # (a size no other test renders)
+    try:
+        timebound.warmup(scene)
+        methods = ("filter", "oidn") if reconstruct.oidn_available() else ("filter",)
+        for method in methods:
+            assert cost(id(scene), method, 24 * 24).samples >= 1, method
+    finally:
+        forget(id(scene))
+
+
 def test_the_filter_reserves_the_fill_of_pixels_without_their_own_sample():
     """The film's filter may cover every pixel with its neighbours' weight
     long before each has a sample of its own: the fill of the film is then
