@@ -195,8 +195,8 @@ def test_each_film_size_has_its_own_reconstruction_cost_model():
             # A scene's waves keep models of their own.
             assert cost("scene-a", "paths", small) is not cost("scene-b", "paths", small)
     finally:
-        from timebound.planner import _costs
-        for key in [k for k in _costs if k[0] in (("film", small), ("film", large))]:
+        from timebound.planner import _costs, film_key
+        for key in [k for k in _costs if k[0] in (film_key(small), film_key(large))]:
             del _costs[key]
         forget("scene-a"), forget("scene-b")
 

@@ -46,11 +46,16 @@ _costs: dict[tuple, LinearCost] = {}
 _SCENE_FREE = {"filter": default_filter_cost, "oidn": default_oidn_cost}
 
 
+def film_key(pixels: int) -> tuple:
+    """The key that the models of a film size's reconstructions live under."""
+    return ("film", pixels)
+
+
 def cost(scene_key, kind: str, pixels: int = 0) -> LinearCost:
     """The model of a kind of wave or step of the scene keyed ``scene_key``;
     of a reconstruction, of a film of ``pixels`` pixels."""
     if kind in _SCENE_FREE:
-        return _costs.setdefault((("film", pixels), kind), _SCENE_FREE[kind]())
+        return _costs.setdefault((film_key(pixels), kind), _SCENE_FREE[kind]())
     prior = (default_develop_cost if kind.startswith("finish") or kind == "fill" else
              default_path_cost if kind.startswith("paths") else default_wave_cost)
     return _costs.setdefault((scene_key, kind), prior())
@@ -75,7 +80,7 @@ def costs_of(scene_key, pixels: int) -> dict:
     """What is known of a render's costs: its scene's waves and steps, and
     the reconstructions of its film's size."""
     return {kind: model.as_dict() for (key, kind), model in _costs.items()
-            if key in (scene_key, ("film", pixels))}
+            if key in (scene_key, film_key(pixels))}
 
 
 @dataclass
