@@ -10,7 +10,7 @@ import mitsuba as mi
 import timebound
 from timebound import metrics, reconstruct
 from timebound.integrators.features import LUMINANCE
-from timebound.planner import Planner, cost, forget
+from timebound.planner import Planner, cost, film_key, forget
 
 from conftest import shipped
 
@@ -208,10 +208,44 @@ def test_warm_up_measures_the_guided_methods_at_the_films_size():
     try:
         timebound.warmup(scene)
         methods = ("filter", "oidn") if reconstruct.oidn_available() else ("filter",)
-        for method in methods:
+        for method in methods + ("filter-level",):
             assert cost(id(scene), method, 24 * 24).samples >= 1, method
     finally:
         forget(id(scene))
+
+
+def test_a_filter_that_no_longer_fits_in_full_runs_the_levels_that_fit(monkeypatch):
+    """Waves that overran leave less than the whole filter's time: the
+    filter then runs the levels that fit (each dropped saves a level's
+    time), asked for or for auto, and its time teaches the model of a level,
+    not the whole filter's."""
+    from timebound.costmodel import LinearCost
+    result = timebound.render(shipped("cornell-box.xml", res=32, spp=4), spp=4,
+                              reconstruct="filter")
+    weights = np.ones(result.raw.shape[:2], np.float32)
+    levels_run = []
+    atrous = reconstruct.atrous
+    monkeypatch.setattr(reconstruct, "atrous",
+                        lambda guides, levels: levels_run.append(levels) or atrous(guides, levels))
+    models = {"filter": LinearCost(fixed=0.010, per_lane=0.0, samples=3),
+              "filter-level": LinearCost(fixed=0.002, per_lane=0.0, samples=3),
+              "fill": LinearCost(fixed=0.0, per_lane=0.0, samples=3)}
+
+    def finish(requested, time_left):
+        levels_run.clear()
+        return reconstruct.finish(requested, "filter", "planned", result.raw, weights,
+                                  result.stats, time_left, models.__getitem__)[1]
+    for requested in ("filter", "auto"):
+        # 3 ms short of the whole filter: two levels' time.
+        done = finish(requested, 0.007)
+        assert levels_run == [3] and done.method == "filter", requested
+        assert "3 of 5 levels" in done.reason
+        assert "filter" not in done.times and done.times["filter-level"] > 0
+        done = finish(requested, 0.5)
+        assert levels_run == [reconstruct.LEVELS] and "levels" not in done.reason
+        assert {"filter", "filter-level"} <= set(done.times)
+        done = finish(requested, 0.0005)    # not even one level fits
+        assert levels_run == [] and done.method == "fill", requested
 
 
 def test_the_filter_reserves_the_fill_of_pixels_without_their_own_sample():
@@ -226,10 +260,27 @@ def test_the_filter_reserves_the_fill_of_pixels_without_their_own_sample():
         assert (p.reserve_after(0) > p.reserve_after(pixels)) == keeps_fill
 
 
+def test_the_planner_reserves_the_planned_levels_of_the_filter():
+    """Two levels planned left out: the reserve is two levels' time less."""
+    pixels = 9_999                      # (a film size no other test plans for)
+    try:
+        def reserve(left_out):
+            return Planner("levels-test", "deferred", 1 << 16, 1 << 16, deadline=1.0,
+                           pixels=pixels, reconstruction="filter",
+                           filter_levels_left_out=left_out).reserve_after(pixels)
+        level = cost("levels-test", "filter-level", pixels)
+        assert reserve(0) - reserve(2) == pytest.approx(2 * 1.05 * level.predict(pixels))
+    finally:
+        forget(film_key(pixels))
+
+
 def _models(**per_lane):
-    """Cost models of the given kinds (seconds per lane, no fixed part)."""
+    """Cost models of the given kinds (seconds per lane, no fixed part;
+    ``filter_level``: a level of the filter, free unless given)."""
     from timebound.costmodel import LinearCost
-    return lambda kind: LinearCost(fixed=0.0, per_lane=per_lane[kind.split("+")[0]], samples=3)
+    per_lane = {"filter_level": 0.0, **per_lane}
+    return lambda kind: LinearCost(fixed=0.0, samples=3,
+                                   per_lane=per_lane[kind.split("+")[0].replace("-", "_")])
 
 
 def test_auto_plans_the_filter_only_with_time_for_its_samples_and_their_holes():
@@ -244,8 +295,23 @@ def test_auto_plans_the_filter_only_with_time_for_its_samples_and_their_holes():
     assert reconstruct.plan("auto", 0.01, pixels, slow)[0] == "filter"
     # After the filter and a 4 ms fill, 0.15 of a pass.
     slower_fill = _models(paths=1e-5, filter=4e-6, fill=4e-6, oidn=1.0)
-    method, why = reconstruct.plan("auto", 0.01, pixels, slower_fill)
+    method, why, _ = reconstruct.plan("auto", 0.01, pixels, slower_fill)
     assert method == "fill" and "would not trace 0.25 samples a pixel" in why
+
+
+def test_auto_plans_the_most_levels_of_the_filter_that_fit():
+    """A 10 ms budget, 1000 pixels: the whole filter (6 ms) is more than
+    half of it, three of its five levels (4 ms, with the 5% margin 4.2 ms)
+    are not; where the levels cost nothing, whatever is left out, no level
+    fits."""
+    pixels = 1000
+    short = _models(paths=1e-6, filter=6e-6, filter_level=1e-6, fill=1e-6, oidn=1.0)
+    method, why, levels = reconstruct.plan("auto", 0.01, pixels, short)
+    assert (method, levels) == ("filter", 3) and "3 of 5 levels" in why
+    assert reconstruct.plan("auto", 0.02, pixels, short)[::2] == ("filter", 5)
+    method, why, _ = reconstruct.plan("auto", 0.01, pixels, _models(paths=1e-6, filter=6e-6,
+                                                                     fill=1e-6, oidn=1.0))
+    assert method == "fill" and "with one level" in why
 
 
 def test_a_first_wave_is_traced_even_where_it_leaves_no_time_to_fill():
@@ -325,7 +391,8 @@ def test_auto_refuses_a_reconstruction_that_moves_the_image_more_than_the_noise(
     """A filter that doubles the image adds far more bias than it removes
     noise: auto must notice from the estimated noise and keep the unbiased
     estimate."""
-    monkeypatch.setattr(reconstruct, "atrous", lambda guides: (2.0 * guides.mean, None))
+    monkeypatch.setattr(reconstruct, "atrous",
+                        lambda guides, levels: (2.0 * guides.mean, None, 0.0))
     monkeypatch.setattr(reconstruct, "oidn_available", lambda: False)
     scene = shipped("cornell-box.xml", res=32, spp=4)
     result = timebound.render(scene, budget=5.0, spp=16)
@@ -338,7 +405,8 @@ def test_auto_falls_back_from_oidn_to_the_filter(monkeypatch):
     if not reconstruct.oidn_available():
         pytest.skip("pyoidn is not installed")
     monkeypatch.setattr(reconstruct, "denoise_oidn", lambda guides: 3.0 * guides.image(guides.mean))
-    monkeypatch.setattr(reconstruct, "plan", lambda *a: ("oidn", "planned by the test"))
+    monkeypatch.setattr(reconstruct, "plan",
+                        lambda *a: ("oidn", "planned by the test", reconstruct.LEVELS))
     scene = shipped("cornell-box.xml", res=32, spp=4)
     r = timebound.render(scene, budget=5.0, spp=16).report
     assert r.reconstruction == "filter" and "oidn moved the image" in r.reconstruction_reason

@@ -80,6 +80,14 @@ class LinearCost:
             self.per_lane = f * self.per_lane + (1 - f) * measured
         self.samples += 1
 
+    def less(self, part: "LinearCost", count: int) -> "LinearCost":
+        """The model of this step with ``count`` of its parts modelled by
+        ``part`` left out (a filter with fewer levels); the misfit is this
+        step's, and kept."""
+        return LinearCost(fixed=max(0.0, self.fixed - count * part.fixed),
+                          per_lane=max(0.0, self.per_lane - count * part.per_lane),
+                          samples=self.samples, spread=self.spread, peak=self.peak)
+
     def as_dict(self) -> dict:
         return {"fixed_s": self.fixed, "per_lane_s": self.per_lane,
                 "spread_s": self.spread, "peak_s": self.peak, "samples": self.samples}
@@ -104,6 +112,11 @@ def default_filter_cost() -> LinearCost:
     # small fixed part, so that the measurements refine the part per pixel
     # (the model serves every resolution).
     return LinearCost(fixed=5e-4, per_lane=2e-7)
+
+
+def default_filter_level_cost() -> LinearCost:
+    # Per pixel: one level of the a-trous filter (about 1.1 ms at 320x240).
+    return LinearCost(fixed=1e-4, per_lane=1.4e-8)
 
 
 def default_oidn_cost() -> LinearCost:

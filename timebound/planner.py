@@ -17,8 +17,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .costmodel import (LinearCost, default_develop_cost, default_filter_cost, default_oidn_cost,
-                        default_path_cost, default_wave_cost)
+from .costmodel import (LinearCost, default_develop_cost, default_filter_cost,
+                        default_filter_level_cost, default_oidn_cost, default_path_cost,
+                        default_wave_cost)
 
 #: Smallest wave worth launching under a deadline.
 MIN_WAVE = 256
@@ -39,11 +40,13 @@ _costs: dict[tuple, LinearCost] = {}
 
 
 #: Reconstruction methods whose cost depends on the film, not the scene: one
-#: model each per film size for the process. (Their fixed part, kernel
+#: model each per film size for the process (and one of a level of the
+#: filter, for a filter shortened to the time left). (Their fixed part, kernel
 #: launches and numpy's set-up, is a large share on small films, and the model
 #: learns mostly its part per pixel: shared by every size, renders of a
 #: 512x512 film moved the prediction for a 128x128 one from 3.7 to 2.2 ms.)
-_SCENE_FREE = {"filter": default_filter_cost, "oidn": default_oidn_cost}
+_SCENE_FREE = {"filter": default_filter_cost, "filter-level": default_filter_level_cost,
+               "oidn": default_oidn_cost}
 
 
 def film_key(pixels: int) -> tuple:
@@ -93,7 +96,8 @@ class WavePlan:
 class Planner:
     def __init__(self, scene_key, shadows: str, capacity: int, largest_wave: int,
                  deadline: float, whole_paths: bool = False, pixels: int = 1,
-                 reconstruction="fill", features: str = "", later_pass: int | None = None):
+                 reconstruction="fill", features: str = "", later_pass: int | None = None,
+                 filter_levels_left_out: int = 0):
         self.key, self.capacity, self.largest_wave = scene_key, capacity, largest_wave
         self.has_deadline = deadline != math.inf
         self.whole_paths = whole_paths
@@ -109,10 +113,12 @@ class Planner:
         self._suffix = "+" + features if features else ""
         self.paths = self.cost("paths")
         # Pull-push fills holes for every method but "none"; the guided
-        # methods (filter, OIDN) planned run after it, at every render.
+        # methods (filter, OIDN) planned run after it, at every render, the
+        # filter less the levels planned left out.
         methods = (reconstruction,) if isinstance(reconstruction, str) else tuple(reconstruction)
         self.fill = cost(scene_key, "fill") if methods != ("none",) else None
-        self.guided = [self.cost(m) for m in methods if m in _SCENE_FREE]
+        self.guided = [self.cost(m).less(self.cost("filter-level"), filter_levels_left_out)
+                       if m == "filter" else self.cost(m) for m in methods if m in _SCENE_FREE]
         self.fills_holes = "filter" in methods
         self.in_place = self.cost("in_place")
         self.subset = self.cost("subset")

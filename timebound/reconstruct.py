@@ -27,6 +27,7 @@ scheduler reserves the time it needs before the deadline.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -96,19 +97,20 @@ def oidn_available() -> bool:
     return True
 
 
-def plan(requested: str, budget: float | None, pixels: int, costs) -> tuple[str, str]:
-    """The method a render prepares for, and why. ``costs(kind)`` gives the
-    cost model of a method (seconds against pixels) or of a wave of whole
-    paths (seconds against camera samples)."""
+def plan(requested: str, budget: float | None, pixels: int, costs) -> tuple[str, str, int]:
+    """The method a render prepares for, why, and the filter's levels.
+    ``costs(kind)`` gives the cost model of a method (seconds against
+    pixels) or of a wave of whole paths (seconds against camera samples).
+    Where the whole filter does not fit, ``auto`` plans the most levels of
+    it that do (each lowers the error: see LEVELS)."""
     if requested != "auto":
         if requested == "oidn" and not oidn_available():
             raise ValueError("reconstruct: 'oidn' needs the pyoidn package "
                              "(pip install pyoidn)")
-        return requested, "asked for"
+        return requested, "asked for", LEVELS
     if budget is None:
-        return "fill", "no deadline: the unbiased estimate"
+        return "fill", "no deadline: the unbiased estimate", LEVELS
     oidn_cost = costs("oidn").reserve(pixels)
-    filter_cost = costs("filter").reserve(pixels)
 
     def samples_after(guided_cost):
         """Camera samples the budget traces besides a guided method: where
@@ -128,14 +130,25 @@ def plan(requested: str, budget: float | None, pixels: int, costs) -> tuple[str,
                    f"{OIDN_MIN_SPP} samples a pixel")
     else:
         return "oidn", (f"OIDN's predicted {oidn_cost * 1e3:.1f} ms fit {OIDN_SHARE:.0%} of "
-                        f"the budget, with time for {OIDN_MIN_SPP}+ samples a pixel")
+                        f"the budget, with time for {OIDN_MIN_SPP}+ samples a pixel"), LEVELS
+    for levels in range(LEVELS, 0, -1):
+        filter_cost = shortened_filter(costs, levels).reserve(pixels)
+        if (filter_cost <= FILTER_SHARE * budget
+                and samples_after(filter_cost) >= FILTER_MIN_SPP * pixels):
+            of_levels = "" if levels == LEVELS else f" with {levels} of {LEVELS} levels"
+            return "filter", (f"the filter's predicted {filter_cost * 1e3:.1f} ms{of_levels} fit "
+                              f"{FILTER_SHARE:.0%} of the budget; {why_not}"), levels
     if filter_cost > FILTER_SHARE * budget:
-        return "fill", f"not even the filter's {filter_cost * 1e3:.1f} ms fit; {why_not}"
-    if samples_after(filter_cost) < FILTER_MIN_SPP * pixels:
-        return "fill", (f"the time left after the filter's {filter_cost * 1e3:.1f} ms would "
-                        f"not trace {FILTER_MIN_SPP:g} samples a pixel; {why_not}")
-    return "filter", (f"the filter's predicted {filter_cost * 1e3:.1f} ms fit "
-                      f"{FILTER_SHARE:.0%} of the budget; {why_not}")
+        return "fill", (f"not even the filter's {filter_cost * 1e3:.1f} ms with one level fit; "
+                        f"{why_not}"), LEVELS
+    return "fill", (f"the time left after the filter's {filter_cost * 1e3:.1f} ms with one "
+                    f"level would not trace {FILTER_MIN_SPP:g} samples a pixel; {why_not}"), LEVELS
+
+
+def shortened_filter(costs, levels: int):
+    """The cost model of the filter with ``levels`` of its LEVELS levels:
+    the whole filter's, less the levels left out."""
+    return costs("filter").less(costs("filter-level"), LEVELS - levels)
 
 
 def film_kernel(rfilter) -> np.ndarray | None:
@@ -165,20 +178,25 @@ def blur(image: np.ndarray, kernel: np.ndarray | None) -> np.ndarray:
 
 
 def reconstruct(method: str, tensor: np.ndarray, weights: np.ndarray,
-                guides: "Guides | None", kernel: np.ndarray | None = None
+                guides: "Guides | None", kernel: np.ndarray | None = None,
+                levels: int | None = None, times: dict | None = None
                 ) -> tuple[np.ndarray, float]:
     """Apply ``method`` to a developed film (H x W x C, C >= 3; ``weights``:
-    the film's sample weight per pixel; ``kernel``: :func:`film_kernel`).
-    Channels beyond RGB are filled. Returns the image and how far it moved
-    the pixels with samples (:func:`relative_change`; 0 for the unbiased
-    methods, which keep them)."""
+    the film's sample weight per pixel; ``kernel``: :func:`film_kernel`;
+    ``levels``: the filter's, LEVELS unless given). Channels beyond RGB are
+    filled. Returns the image and how far it moved the pixels with samples
+    (:func:`relative_change`; 0 for the unbiased methods, which keep them).
+    The filter records the seconds of one of its levels in ``times``, under
+    ``"filter-level"``."""
     covered = weights > 0
     if method == "none" or not covered.any():
         return tensor, 0.0
     if method == "fill":
         return pull_push(tensor, weights, capped=True), 0.0
     if method == "filter":
-        rgb, reached = atrous(guides)
+        rgb, reached, per_level = atrous(guides, LEVELS if levels is None else levels)
+        if times is not None:
+            times["filter-level"] = per_level
     elif method == "oidn":
         rgb, reached = guides.flat(blur(denoise_oidn(guides), kernel)), None
     else:
@@ -394,8 +412,12 @@ def _pack(v: mi.Vector4f, idx: mi.Int32) -> mi.Float:
 #: Taps of the a-trous transform (a 3x3 binomial kernel: a third of the
 #: cost of the 5x5 B3 spline, for the same footprint with one more level).
 _TAPS = ((-1, 1 / 4), (0, 1 / 2), (1, 1 / 4))
-#: Dilations 1, 2, 4, 8, 16: a footprint of about 60 pixels.
-ITERATIONS = 5
+#: Dilations 1, 2, 4, 8, 16: a footprint of about 60 pixels. Where the time
+#: left is shorter, the filter runs fewer levels: each lowers the error (at
+#: 1.5-3 samples a pixel, on the Cornell box, two-spheres.xml, env-lit.xml
+#: and teapot.nff, one level gave 0.27-0.62 times the relMSE of filling the
+#: holes only, three 0.09-0.30 times, five 0.08-0.27 times).
+LEVELS = 5
 #: Edge-stopping: normal exponent, relative distance, luminance in standard
 #: deviations of the pixel's noise (SVGF's values where they exist; the
 #: normal exponent is 2^NORMAL_SQUARINGS).
@@ -404,15 +426,20 @@ SIGMA_DISTANCE = 0.1
 SIGMA_LUMINANCE = 4.0
 
 
-def atrous(guides: Guides) -> tuple[mi.Color3f, mi.Bool | None]:
-    """Filter the film's estimate: the filtered radiance, one colour a
-    pixel, and the pixels the filter reached (None: all of them); the others
-    are holes, which :func:`fill_holes` fills."""
+def atrous(guides: Guides, levels: int = LEVELS
+           ) -> tuple[mi.Color3f, mi.Bool | None, float]:
+    """Filter the film's estimate with ``levels`` levels of the transform:
+    the filtered radiance, one colour a pixel, the pixels the filter reached
+    (None: all of them; the others are holes, which :func:`fill_holes`
+    fills) and the seconds of one level."""
     c4 = guides.color4
-    for i in range(ITERATIONS):
+    t0 = time.perf_counter()
+    for i in range(levels):
         c4 = _atrous_step(c4, guides.guide4, guides.width, guides.height,
                           dr.opaque(mi.Int32, 1 << i))
         dr.eval(c4)
+    dr.sync_thread()
+    per_level = (time.perf_counter() - t0) / max(levels, 1)
     n = dr.width(c4) // 4
     filtered = dr.gather(mi.Vector4f, c4, dr.arange(mi.UInt32, n))
     # The albedo put back first, then the holes filled from the filtered
@@ -421,7 +448,7 @@ def atrous(guides: Guides) -> tuple[mi.Color3f, mi.Bool | None]:
     radiance = mi.Color3f(filtered.x, filtered.y, filtered.z) * guides.albedo
     reached = filtered.w != HOLE
     dr.eval(radiance, reached)
-    return radiance, (None if dr.all(reached) else reached)
+    return radiance, (None if dr.all(reached) else reached), per_level
 
 
 #: Known pixels among its eight neighbours from which a hole takes theirs.
@@ -552,9 +579,11 @@ def fallbacks(requested: str, planned: str) -> tuple[str, ...]:
 
 
 def finish(requested: str, planned: str, reason: str, tensor: np.ndarray, weights: np.ndarray,
-           stats, time_left: float, costs, kernel=None) -> tuple[np.ndarray, Reconstruction]:
+           stats, time_left: float, costs, kernel=None,
+           levels: int = LEVELS) -> tuple[np.ndarray, Reconstruction]:
     """Reconstruct the developed film with the planned method, where it
-    still fits the time left (else the unbiased estimate). For ``auto``,
+    still fits the time left (the filter with its planned ``levels``, or
+    fewer where only those fit; else the unbiased estimate). For ``auto``,
     each of :func:`fallbacks` in turn, keeping the first that passes: not
     when the noise is too low for a filter to help, the samples too sparse
     for OIDN (which needs a sample in every pixel), or the time left too
@@ -575,13 +604,14 @@ def finish(requested: str, planned: str, reason: str, tensor: np.ndarray, weight
         return Reconstruction(method, why, time.perf_counter() - t0, estimate, cold, times,
                               holes)
 
-    def run(method):
+    def run(method, levels_run=LEVELS):
         nonlocal cold
         t = time.perf_counter()
         cold |= method == "oidn" and not _oidn_ready
-        image, change = reconstruct(method, tensor, weights, guides, kernel)
+        image, change = reconstruct(method, tensor, weights, guides, kernel, levels_run, times)
         _oidn_ready_now(method)
-        times[method] = time.perf_counter() - t + (t_inputs if method in GUIDED else 0.0)
+        if levels_run == LEVELS:    # (a shortened filter's time is not the whole one's)
+            times[method] = time.perf_counter() - t + (t_inputs if method in GUIDED else 0.0)
         return image, change
 
     def unbiased(why: str):
@@ -594,15 +624,24 @@ def finish(requested: str, planned: str, reason: str, tensor: np.ndarray, weight
             method = "fill"
         return run(method)[0], done(method, why)
 
-    def fits(method) -> bool:
-        """Whether the plain prediction of ``method`` still fits, now that
-        the last wave's misfit is known (the planner reserved the cautious
-        one; the inputs, made already, are part of the model's cost). The
-        filter fills holes as well."""
-        predicted = costs(method).predict(weights.size) - t_inputs
-        if holes and method == "filter":
-            predicted += costs("fill").predict(weights.size)
-        return predicted <= time_left - (time.perf_counter() - t0)
+    def levels_that_fit(method, planned_levels) -> int:
+        """How much of ``method`` still fits, now that the last wave's misfit
+        is known: the most levels, up to those planned, whose plain
+        prediction does (the planner reserved the cautious one; the inputs,
+        made already, are part of the model's cost; the filter fills holes
+        as well); 0 where none does. OIDN fits whole or not at all."""
+        left = time_left - (time.perf_counter() - t0) + t_inputs
+        if method != "filter":
+            return LEVELS if costs(method).predict(weights.size) <= left else 0
+        if holes:
+            left -= costs("fill").predict(weights.size)
+        return next((n for n in range(planned_levels, 0, -1)
+                     if shortened_filter(costs, n).predict(weights.size) <= left), 0)
+
+    def shortened(why, levels_run):
+        if levels_run == levels:
+            return why
+        return f"{why}; {levels_run} of {LEVELS} levels: the time left"
 
     cold = False
     if planned == "fill":
@@ -612,9 +651,10 @@ def finish(requested: str, planned: str, reason: str, tensor: np.ndarray, weight
     if requested != "auto":
         # Asked for, a guided method still runs only where the deadline
         # holds with it (a first wave may have been traced without its time).
-        if not fits(planned):
+        fitting = levels_that_fit(planned, levels)
+        if not fitting:
             return unbiased(f"{planned}: asked for, no time left: the unbiased estimate kept")
-        return run(planned)[0], done(planned, reason)
+        return run(planned, fitting)[0], done(planned, shortened(reason, fitting))
     if estimate < NOISE_FLOOR:
         return unbiased(f"estimated noise (relMSE {estimate:.1e}) below {NOISE_FLOOR:.0e}: a "
                         f"filter would add more bias than it removes")
@@ -623,12 +663,14 @@ def finish(requested: str, planned: str, reason: str, tensor: np.ndarray, weight
         if method == "oidn" and holes:
             refused.append("OIDN: fewer than one sample in some pixels")
             continue
-        if not fits(method):
+        fitting = levels_that_fit(method, levels)
+        if not fitting:
             refused.append(f"{method}: no time left")
             continue
-        image, change = run(method)
+        image, change = run(method, fitting)
         if change <= MAX_CHANGE * estimate:
-            return image, done(method, reason if not refused else "; ".join(refused))
+            return image, done(method, shortened(reason if not refused else "; ".join(refused),
+                                                 fitting))
         refused.append(f"{method} moved the image by {change:.1e} (relMSE), more than "
                        f"{MAX_CHANGE:g} times the estimated noise {estimate:.1e}")
     return unbiased("; ".join(refused) + ": the unbiased estimate kept")

@@ -169,7 +169,8 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
 
     def costs(kind):
         return planner_cost(id(scene), kind, width * height)
-    method, reason = reconstruct.plan(options.reconstruct, budget, width * height, costs)
+    method, reason, filter_levels = reconstruct.plan(options.reconstruct, budget, width * height,
+                                                     costs)
     kernel = reconstruct.film_kernel(film.rfilter())
     guided = method in reconstruct.GUIDED
     needs_stats = getattr(policy, "needs_stats", False)
@@ -181,6 +182,7 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
                       whole_paths=getattr(policy, "whole_paths", False), pixels=width * height,
                       later_pass=policy.later_pass,
                       reconstruction=reconstruct.fallbacks(options.reconstruct, method),
+                      filter_levels_left_out=reconstruct.LEVELS - filter_levels,
                       features=("" if stats is None else
                                 "features" if stats.records_primary else "moments"))
 
@@ -193,7 +195,8 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
         settled, raw, weights = _settle_and_develop(scene, pool, stages)
         image, done = reconstruct.finish(options.reconstruct, method, reason, raw, weights,
                                          stats if guided else None,
-                                         deadline - time.perf_counter(), costs, kernel)
+                                         deadline - time.perf_counter(), costs, kernel,
+                                         filter_levels)
         return settled, raw, weights, image, done
 
     kernels = _KernelLog()
