@@ -274,6 +274,14 @@ def test_the_planner_reserves_the_planned_levels_of_the_filter():
         forget(film_key(pixels))
 
 
+def test_a_reconstruction_model_needs_the_film_size():
+    """The filter's and OIDN's models are per film size: asked for one
+    without it is a caller's mistake, not a model of a film of no pixels."""
+    for kind in ("filter", "filter-level", "oidn"):
+        with pytest.raises(ValueError, match="per film size"):
+            cost("any-scene", kind)
+
+
 def _models(**per_lane):
     """Cost models of the given kinds (seconds per lane, no fixed part;
     ``filter_level``: a level of the filter, free unless given)."""

@@ -54,10 +54,12 @@ def film_key(pixels: int) -> tuple:
     return ("film", pixels)
 
 
-def cost(scene_key, kind: str, pixels: int = 0) -> LinearCost:
+def cost(scene_key, kind: str, pixels: int | None = None) -> LinearCost:
     """The model of a kind of wave or step of the scene keyed ``scene_key``;
     of a reconstruction, of a film of ``pixels`` pixels."""
     if kind in _SCENE_FREE:
+        if not pixels:
+            raise ValueError(f"cost: the model of {kind!r} is per film size: give its pixels")
         return _costs.setdefault((film_key(pixels), kind), _SCENE_FREE[kind]())
     prior = (default_develop_cost if kind.startswith("finish") or kind == "fill" else
              default_path_cost if kind.startswith("paths") else default_wave_cost)
