@@ -31,6 +31,8 @@ Studies:
   the share of the budget used.
 * ``hole-filling``: renders whose first pass a tiny budget cuts, their
   holes left black, filled by plain pull-push and by the capped one of ``fill``.
+* ``filter-levels``: films of one to three samples a pixel reconstructed
+  with ``fill`` and with the filter at every number of its levels.
 * ``adaptive``: the ``adaptive`` policy against ``weight`` at equal spp,
   complete renders: where the samples go, apart from how fast.
 """
@@ -50,7 +52,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import accumulation, adaptive_study, fill_study, stress
+from . import accumulation, adaptive_study, fill_study, levels_study, stress
 
 ROOT = Path(__file__).resolve().parents[1]
 BENCHMARKS_MD = ROOT / "BENCHMARKS.md"
@@ -655,7 +657,7 @@ STUDIES = {"equal-spp": equal_spp, "profile": profile, "specialize": specialize,
            "selection": selection, "load": load, "accumulation": accumulation.study,
            "stress": stress.study,
            "deadline": deadline, "error": error, "hole-filling": fill_study.study,
-           "adaptive": adaptive_study.study}
+           "filter-levels": levels_study.study, "adaptive": adaptive_study.study}
 
 
 #: The processes a study starts (one method or scene each): worker and its arguments.
@@ -681,6 +683,7 @@ STEPS = {"equal-spp": lambda rounds: rounds * len(EQUAL_SPP_METHODS),
          "deadline": lambda rounds: rounds * 2 * len(DEADLINE_SCENES),
          "error": lambda rounds: len(ERROR_METHODS),
          "hole-filling": lambda rounds: len(fill_study.cells()),
+         "filter-levels": lambda rounds: len(levels_study.cells()),
          "adaptive": lambda rounds: len(adaptive_study.SCENES)}
 #: ``--full``: the real study (rounds, reps); the defaults take minutes.
 FULL = (5, 5)

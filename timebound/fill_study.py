@@ -35,11 +35,21 @@ def cells() -> list:
     return [cell for cell in CELLS if (ROOT / cell[0]).exists()]
 
 
+def warm_cell(path: Path, params: dict, ref_spp: int, reconstruct: str):
+    """A cell's scene, warmed up for ``reconstruct``, and its reference."""
+    import timebound
+    from timebound.reference import load_scene_file, reference
+    scene = load_scene_file(path, params)
+    max_depth = timebound.api.scene_options(scene).get("max_depth", -1)
+    ref, _ = reference(path, spp=ref_spp, max_depth=max_depth, params=params)
+    timebound.warmup(scene, reconstruct=reconstruct)
+    return scene, ref
+
+
 def study(rounds: int, reps: int, progress=print, ref_spp: int = 512) -> str:
     import timebound
     from timebound import metrics
     from timebound.film import pull_push
-    from timebound.reference import load_scene_file, reference
 
     seeds = max(3, rounds * reps)
     lines = [f"Renders under a budget that cuts the first pass (`reconstruct='fill'`, "
@@ -53,10 +63,7 @@ def study(rounds: int, reps: int, progress=print, ref_spp: int = 512) -> str:
     for name, params, budget in cells():
         path = ROOT / name
         progress(f"hole filling: {path.name} at {budget:g} s")
-        scene = load_scene_file(path, params)
-        max_depth = timebound.api.scene_options(scene).get("max_depth", -1)
-        ref, _ = reference(path, spp=ref_spp, max_depth=max_depth, params=params)
-        timebound.warmup(scene, reconstruct="fill")
+        scene, ref = warm_cell(path, params, ref_spp, "fill")
         errors = {"black": [], "plain": [], "capped": []}
         shares = []
         for seed in range(seeds):

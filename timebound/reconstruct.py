@@ -27,7 +27,6 @@ scheduler reserves the time it needs before the deadline.
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass, field
 
@@ -413,10 +412,11 @@ def _pack(v: mi.Vector4f, idx: mi.Int32) -> mi.Float:
 #: cost of the 5x5 B3 spline, for the same footprint with one more level).
 _TAPS = ((-1, 1 / 4), (0, 1 / 2), (1, 1 / 4))
 #: Dilations 1, 2, 4, 8, 16: a footprint of about 60 pixels. Where the time
-#: left is shorter, the filter runs fewer levels: each lowers the error (at
-#: 1.5-3 samples a pixel, on the Cornell box, two-spheres.xml, env-lit.xml
-#: and teapot.nff, one level gave 0.27-0.62 times the relMSE of filling the
-#: holes only, three 0.09-0.30 times, five 0.08-0.27 times).
+#: left is shorter, the filter runs fewer levels: each lowers the error
+#: (``timebound bench filter-levels``: at 1.4-2.6 samples a pixel, on the
+#: Cornell box, two-spheres.xml, env-lit.xml and teapot.nff, one level gave
+#: 0.26-0.59 times the relMSE of filling the holes only, three 0.07-0.29
+#: times, five 0.06-0.27 times).
 LEVELS = 5
 #: Edge-stopping: normal exponent, relative distance, luminance in standard
 #: deviations of the pixel's noise (SVGF's values where they exist; the
