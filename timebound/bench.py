@@ -189,6 +189,7 @@ def profile_worker(args) -> None:
     timebound.render(scene, spp=args.spp, max_depth=args.max_depth)
     result = {"timebound_wall_s": wall, "stages_ms": stages,
               "paths_wall_s": time.perf_counter() - t0}
+    result["paths_wave_ms"] = _paths_wave_costs(scene, args.max_depth)
     integrator = mi.load_dict({"type": "path", "max_depth": args.max_depth})
     for mode, record in (("path megakernel", True), ("path wavefront", False)):
         dr.set_flag(dr.JitFlag.LoopRecord, record)
@@ -202,6 +203,52 @@ def profile_worker(args) -> None:
         result[mode + "_s"] = float(np.median(times))
     dr.set_flag(dr.JitFlag.LoopRecord, True)
     print(json.dumps(result))
+
+
+#: Wave sizes whose time the profile splits into Python and the rest.
+PROFILE_WAVES = (1024, 65536)
+
+
+def _paths_wave_costs(scene, max_depth: int) -> dict:
+    """Median milliseconds of a wave of the default policy, for each of
+    PROFILE_WAVES lanes: the Python that builds its graph (spawn, the path
+    loop, splat: traced anew every wave) and the whole wave (that, the
+    kernel's launch and run, the counts read back)."""
+    import timebound
+    from timebound import pool, scheduler
+    building = [0.0]
+
+    def built(fn):
+        def wrapper(*a, **k):
+            t0 = time.perf_counter()
+            out = fn(*a, **k)
+            building[0] += time.perf_counter() - t0
+            return out
+        return wrapper
+
+    def wave(self, *a, **k):
+        building[0] = 0.0
+        t0 = time.perf_counter()
+        out = trace(self, *a, **k)
+        waves.append((time.perf_counter() - t0, building[0]))
+        return out
+    trace, stages = pool.Pool.trace_whole_paths, scheduler.WaveStages
+    built_stages = type("BuiltStages", (stages,), {name: built(getattr(stages, name))
+                                                   for name in ("spawn", "paths", "splat")})
+    scheduler.WaveStages, pool.Pool.trace_whole_paths = built_stages, wave
+    costs = {}
+    try:
+        for lanes in PROFILE_WAVES:
+            waves = []
+            for _ in range(2):                # (the first render compiles)
+                waves.clear()
+                timebound.render(scene, spp=max(1, 64 * lanes // 65536), wave_size=lanes,
+                                 max_depth=max_depth)
+            costs[lanes] = {"python": float(np.median([b for _, b in waves])) * 1e3,
+                            "wave": float(np.median([w for w, _ in waves])) * 1e3}
+    finally:
+        scheduler.WaveStages, pool.Pool.trace_whole_paths = stages, trace
+    return costs
 
 
 def profile(rounds: int, reps: int, scene: str = "cornell-box.xml", spp: int = 64,
@@ -233,7 +280,14 @@ def profile(rounds: int, reps: int, scene: str = "cornell-box.xml", spp: int = 6
               f"{out['paths_wall_s']:.3f} |",
               f"| Mitsuba `path`, megakernel | {out['path megakernel_s']:.3f} |",
               f"| Mitsuba `path`, wavefront (loop recording off) | "
-              f"{out['path wavefront_s']:.3f} |"]
+              f"{out['path wavefront_s']:.3f} |",
+              "", "A wave of `paths` (whole paths, the default policy), median over the "
+              "waves of a render of waves that size: the Python that builds its graph "
+              "(spawn, the path loop, splat; traced anew every wave), and the whole wave "
+              "(that, the kernel's launch and run, the counts read back).", "",
+              "| lanes | Python building the graph (ms) | whole wave (ms) |", "|---|---|---|"]
+    lines += [f"| {lanes} | {cost['python']:.2f} | {cost['wave']:.2f} |"
+              for lanes, cost in out["paths_wave_ms"].items()]
     return "\n".join(lines)
 
 
