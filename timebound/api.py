@@ -207,10 +207,13 @@ def warmup(scene, **options) -> Report:
     # their own (a film no wave wrote), 10 ms to compile on a 512x512 image.
     render(scene, spp=spp, budget=1e-4, **options)
     planner.forget(id(scene))
-    if options.get("reconstruct", "auto") == "auto":
+    if options.get("reconstruct", "auto") in ("auto", "fill"):
         # auto's short budgets trace waves that record no features (their
-        # holes only filled), which the guided renders below do not calibrate.
-        render(scene, spp=spp, budget=0.05, **{**options, "reconstruct": "fill"})
+        # holes only filled), which the guided renders below do not
+        # calibrate; and where a short budget leaves the film sparse, its
+        # holes are filled the cheaper way, with a model of its own.
+        for budget in (0.05, 0.02):
+            render(scene, spp=spp, budget=budget, **{**options, "reconstruct": "fill"})
     render(scene, spp=spp, budget=0.3, **options)
     render(scene, spp=spp, budget=0.1, **options)
     return render(scene, spp=spp, budget=0.05, **options).report

@@ -107,6 +107,11 @@ def default_develop_cost() -> LinearCost:
     return LinearCost(fixed=1e-3, per_lane=4e-8)
 
 
+def default_sparse_fill_cost() -> LinearCost:
+    # Filling a film of few traced pixels: about 6 ms at 512x512.
+    return LinearCost(fixed=1e-3, per_lane=2e-8)
+
+
 def default_filter_cost() -> LinearCost:
     # Per pixel: five levels of a 3x3 a-trous filter, and its inputs. A
     # small fixed part, so that the measurements refine the part per pixel

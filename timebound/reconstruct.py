@@ -35,6 +35,7 @@ import mitsuba as mi
 import numpy as np
 
 from .film import pull_push
+from .planner import fill_kind
 
 METHODS = ("auto", "none", "fill", "filter", "oidn")
 #: Methods that read the per-pixel features and moments.
@@ -617,7 +618,8 @@ def finish(requested: str, planned: str, reason: str, tensor: np.ndarray, weight
     def unbiased(why: str):
         """The unbiased estimate, its holes filled where that still fits
         (a last wave slower than planned may have taken the fill's time)."""
-        if (not (weights > 0).all() and costs("fill").predict(weights.size)
+        covered = float((weights > 0).mean())
+        if (covered < 1.0 and costs(fill_kind(covered)).predict(weights.size)
                 > time_left - (time.perf_counter() - t0)):
             method, why = "none", why + "; no time left to fill the holes"
         else:

@@ -23,7 +23,7 @@ import numpy as np
 from .analysis import allowed_switches, analyze
 from .background import single_sample_pixels
 from .film import block_covers_film, coverage
-from .planner import Planner, costs_of
+from .planner import Planner, costs_of, fill_kind
 from .planner import cost as planner_cost
 from . import machine, reconstruct
 from .integrators.features import PixelStats
@@ -183,6 +183,7 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
                       later_pass=policy.later_pass,
                       reconstruction=reconstruct.fallbacks(options.reconstruct, method),
                       filter_levels_left_out=reconstruct.LEVELS - filter_levels,
+                      sample_reach=1 if kernel is None else len(kernel) ** 2,
                       features=("" if stats is None else
                                 "features" if stats.records_primary else "moments"))
 
@@ -267,16 +268,10 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
         report.reconstruction_time = done.seconds
         report.estimated_relmse = done.estimated_relmse
         warm = not kernels.compiled_since_last()
-        # The fill's cost is learnt only where there were holes to fill, the
-        # filter's only where it filled none (reconstruct.Reconstruction.holes).
-        for ran, seconds in done.times.items():
-            if (warm and not (done.cold and ran == "oidn") and ran != "none"
-                    and (ran != "fill" or not covered.all())
-                    and (ran != "filter" or not done.holes)):
-                planner.cost(ran).update(width * height, seconds)
-        # Every finish refines the model: without paths in flight, its
-        # fixed term (settling, developing the film).
         if warm:
+            _learn_reconstruction(planner, done, covered)
+            # Every finish refines the model: without paths in flight, its
+            # fixed term (settling, developing the film).
             planner.finish.update(report.paths_in_flight, report.develop_time - done.seconds)
     pool.release()
     report.samples_traced = next_rank
@@ -288,6 +283,21 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
     report.elapsed = time.perf_counter() - start
     return RenderOutput(tensor=tensor, report=report, coverage=covered, timeline=snapshots,
                         raw=raw, features=stats)
+
+
+def _learn_reconstruction(planner: Planner, done, covered: np.ndarray) -> None:
+    """What a render's reconstruction teaches the cost models (``covered``:
+    the pixels with weight): the fill's cost only where there were holes
+    and samples to fill them from, in the model of the film's sparseness;
+    the filter's only where it filled none (Reconstruction.holes); OIDN's
+    not from a first call, which creates its device."""
+    for ran, seconds in done.times.items():
+        if ran == "fill":
+            if covered.any() and not covered.all():
+                planner.cost(fill_kind(float(covered.mean()))).update(covered.size, seconds)
+        elif ran != "none" and not (done.cold and ran == "oidn") and not (
+                ran == "filter" and done.holes):
+            planner.cost(ran).update(covered.size, seconds)
 
 
 def _record_wave(report: Report, result, seconds: float) -> None:
