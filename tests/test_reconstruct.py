@@ -226,7 +226,8 @@ def test_a_filter_that_no_longer_fits_in_full_runs_the_levels_that_fit(monkeypat
     levels_run = []
     atrous = reconstruct.atrous
     monkeypatch.setattr(reconstruct, "atrous",
-                        lambda guides, levels: levels_run.append(levels) or atrous(guides, levels))
+                        lambda guides, levels, stop_at=None: levels_run.append(levels)
+                        or atrous(guides, levels))
     models = {"filter": LinearCost(fixed=0.010, per_lane=0.0, samples=3),
               "filter-level": LinearCost(fixed=0.002, per_lane=0.0, samples=3),
               "fill": LinearCost(fixed=0.0, per_lane=0.0, samples=3)}
@@ -246,6 +247,21 @@ def test_a_filter_that_no_longer_fits_in_full_runs_the_levels_that_fit(monkeypat
         assert {"filter", "filter-level"} <= set(done.times)
         done = finish(requested, 0.0005)    # not even one level fits
         assert levels_run == [] and done.method == "fill", requested
+
+
+def test_the_filter_stops_before_a_level_that_would_end_too_late():
+    """Levels slower than their model stop the filter before the deadline:
+    with no time left after the first level it runs that one only; with
+    all the time in the world, all of them."""
+    import math
+    import time
+    result = timebound.render(shipped("cornell-box.xml", res=32, spp=4), spp=4,
+                              reconstruct="filter")
+    kernel = reconstruct.film_kernel(mi.load_dict({"type": "gaussian"}))
+    guides = reconstruct.Guides(result.raw[..., :3], result.stats, kernel)
+    assert reconstruct.atrous(guides, 5, stop_at=time.perf_counter())[3] == 1
+    assert reconstruct.atrous(guides, 5, stop_at=math.inf)[3] == 5
+    assert reconstruct.atrous(guides, 3)[3] == 3
 
 
 def test_the_filter_reserves_the_fill_of_pixels_without_their_own_sample():
@@ -454,7 +470,7 @@ def test_auto_refuses_a_reconstruction_that_moves_the_image_more_than_the_noise(
     noise: auto must notice from the estimated noise and keep the unbiased
     estimate."""
     monkeypatch.setattr(reconstruct, "atrous",
-                        lambda guides, levels: (2.0 * guides.mean, None, 0.0))
+                        lambda guides, levels, stop_at=None: (2.0 * guides.mean, None, 0.0, levels))
     monkeypatch.setattr(reconstruct, "oidn_available", lambda: False)
     scene = shipped("cornell-box.xml", res=32, spp=4)
     result = timebound.render(scene, budget=5.0, spp=16)

@@ -27,6 +27,7 @@ scheduler reserves the time it needs before the deadline.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -179,22 +180,25 @@ def blur(image: np.ndarray, kernel: np.ndarray | None) -> np.ndarray:
 
 def reconstruct(method: str, tensor: np.ndarray, weights: np.ndarray,
                 guides: "Guides | None", kernel: np.ndarray | None = None,
-                levels: int | None = None, times: dict | None = None
-                ) -> tuple[np.ndarray, float]:
+                levels: int | None = None, times: dict | None = None,
+                stop_at: float | None = None) -> tuple[np.ndarray, float, int | None]:
     """Apply ``method`` to a developed film (H x W x C, C >= 3; ``weights``:
     the film's sample weight per pixel; ``kernel``: :func:`film_kernel`;
-    ``levels``: the filter's, LEVELS unless given). Channels beyond RGB are
-    filled. Returns the image and how far it moved the pixels with samples
-    (:func:`relative_change`; 0 for the unbiased methods, which keep them).
-    The filter records the seconds of one of its levels in ``times``, under
-    ``"filter-level"``."""
+    ``levels``: the filter's, LEVELS unless given; ``stop_at``: see
+    :func:`atrous`). Channels beyond RGB are filled. Returns the image, how
+    far it moved the pixels with samples (:func:`relative_change`; 0 for the
+    unbiased methods, which keep them) and the filter's levels run (None
+    for the other methods). The filter records the seconds of one of its
+    levels in ``times``, under ``"filter-level"``."""
     covered = weights > 0
     if method == "none" or not covered.any():
-        return tensor, 0.0
+        return tensor, 0.0, None
     if method == "fill":
-        return pull_push(tensor, weights, capped=True), 0.0
+        return pull_push(tensor, weights, capped=True), 0.0, None
+    levels_run = None
     if method == "filter":
-        rgb, reached, per_level = atrous(guides, LEVELS if levels is None else levels)
+        rgb, reached, per_level, levels_run = atrous(guides, LEVELS if levels is None else levels,
+                                                     stop_at)
         if times is not None:
             times["filter-level"] = per_level
     elif method == "oidn":
@@ -212,7 +216,7 @@ def reconstruct(method: str, tensor: np.ndarray, weights: np.ndarray,
         out[..., 3:] = pull_push(tensor[..., 3:], weights)
     out[..., :3] = (guides.image(rgb) if reached is None
                      else fill_holes(rgb, reached, guides.shape))
-    return out, change
+    return out, change, levels_run
 
 
 def within_reach(rgb: mi.Color3f, guides: "Guides") -> mi.Color3f:
@@ -427,20 +431,31 @@ SIGMA_DISTANCE = 0.1
 SIGMA_LUMINANCE = 4.0
 
 
-def atrous(guides: Guides, levels: int = LEVELS
-           ) -> tuple[mi.Color3f, mi.Bool | None, float]:
-    """Filter the film's estimate with ``levels`` levels of the transform:
-    the filtered radiance, one colour a pixel, the pixels the filter reached
-    (None: all of them; the others are holes, which :func:`fill_holes`
-    fills) and the seconds of one level."""
+def atrous(guides: Guides, levels: int = LEVELS, stop_at: float | None = None
+           ) -> tuple[mi.Color3f, mi.Bool | None, float, int]:
+    """Filter the film's estimate with ``levels`` levels of the transform,
+    fewer where the next level, at the time the levels so far took each,
+    would end after ``stop_at`` (a ``time.perf_counter()`` time: levels
+    slower than their model, on a machine whose cores are shared, stop
+    before the deadline). Returns the filtered radiance, one colour a
+    pixel, the pixels the filter reached (None: all of them; the others
+    are holes, which :func:`fill_holes` fills), the seconds of one level
+    and the levels run."""
     c4 = guides.color4
     t0 = time.perf_counter()
-    for i in range(levels):
+    run = 0
+    while run < levels:
         c4 = _atrous_step(c4, guides.guide4, guides.width, guides.height,
-                          dr.opaque(mi.Int32, 1 << i))
+                          dr.opaque(mi.Int32, 1 << run))
         dr.eval(c4)
+        run += 1
+        if stop_at is not None and run < levels:
+            dr.sync_thread()
+            now = time.perf_counter()
+            if now + (now - t0) / run > stop_at:
+                break
     dr.sync_thread()
-    per_level = (time.perf_counter() - t0) / max(levels, 1)
+    per_level = (time.perf_counter() - t0) / run
     n = dr.width(c4) // 4
     filtered = dr.gather(mi.Vector4f, c4, dr.arange(mi.UInt32, n))
     # The albedo put back first, then the holes filled from the filtered
@@ -449,7 +464,7 @@ def atrous(guides: Guides, levels: int = LEVELS
     radiance = mi.Color3f(filtered.x, filtered.y, filtered.z) * guides.albedo
     reached = filtered.w != HOLE
     dr.eval(radiance, reached)
-    return radiance, (None if dr.all(reached) else reached), per_level
+    return radiance, (None if dr.all(reached) else reached), per_level, run
 
 
 #: Known pixels among its eight neighbours from which a hole takes theirs.
@@ -606,14 +621,22 @@ def finish(requested: str, planned: str, reason: str, tensor: np.ndarray, weight
                               holes)
 
     def run(method, levels_run=LEVELS):
+        """``method``'s image, change and levels run; the filter's last
+        levels keep the time its other steps are predicted to take."""
         nonlocal cold
         t = time.perf_counter()
         cold |= method == "oidn" and not _oidn_ready
-        image, change = reconstruct(method, tensor, weights, guides, kernel, levels_run, times)
+        stop_at = None
+        if method == "filter" and time_left != math.inf:
+            rest = (max(0.0, shortened_filter(costs, 0).predict(weights.size) - t_inputs)
+                    + (costs("fill").predict(weights.size) if holes else 0.0))
+            stop_at = t0 + time_left - rest
+        image, change, ran = reconstruct(method, tensor, weights, guides, kernel, levels_run,
+                                         times, stop_at)
         _oidn_ready_now(method)
-        if levels_run == LEVELS:    # (a shortened filter's time is not the whole one's)
+        if ran in (None, LEVELS):   # (a shortened filter's time is not the whole one's)
             times[method] = time.perf_counter() - t + (t_inputs if method in GUIDED else 0.0)
-        return image, change
+        return image, change, ran
 
     def unbiased(why: str):
         """The unbiased estimate, its holes filled where that still fits
@@ -641,7 +664,7 @@ def finish(requested: str, planned: str, reason: str, tensor: np.ndarray, weight
                      if shortened_filter(costs, n).predict(weights.size) <= left), 0)
 
     def shortened(why, levels_run):
-        if levels_run == levels:
+        if levels_run in (None, levels):
             return why
         return f"{why}; {levels_run} of {LEVELS} levels: the time left"
 
@@ -656,7 +679,8 @@ def finish(requested: str, planned: str, reason: str, tensor: np.ndarray, weight
         fitting = levels_that_fit(planned, levels)
         if not fitting:
             return unbiased(f"{planned}: asked for, no time left: the unbiased estimate kept")
-        return run(planned, fitting)[0], done(planned, shortened(reason, fitting))
+        image, _, ran = run(planned, fitting)
+        return image, done(planned, shortened(reason, ran))
     if estimate < NOISE_FLOOR:
         return unbiased(f"estimated noise (relMSE {estimate:.1e}) below {NOISE_FLOOR:.0e}: a "
                         f"filter would add more bias than it removes")
@@ -669,10 +693,10 @@ def finish(requested: str, planned: str, reason: str, tensor: np.ndarray, weight
         if not fitting:
             refused.append(f"{method}: no time left")
             continue
-        image, change = run(method, fitting)
+        image, change, ran = run(method, fitting)
         if change <= MAX_CHANGE * estimate:
             return image, done(method, shortened(reason if not refused else "; ".join(refused),
-                                                 fitting))
+                                                 ran))
         refused.append(f"{method} moved the image by {change:.1e} (relMSE), more than "
                        f"{MAX_CHANGE:g} times the estimated noise {estimate:.1e}")
     return unbiased("; ".join(refused) + ": the unbiased estimate kept")
