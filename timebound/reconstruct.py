@@ -83,7 +83,9 @@ class Reconstruction:
     seconds: float = 0.0
     estimated_relmse: float | None = None
     cold: bool = False
-    #: Seconds of each method that ran (``auto`` may run one and keep another).
+    #: Seconds of each method that ran whole (``auto`` may run one and keep
+    #: another), and of one level of the filter (``"filter-level"``), by
+    #: the cost model each teaches.
     times: dict = field(default_factory=dict)
     #: Whether some pixel had no sample of its own: the filter's time then
     #: includes filling those holes, a fill's cost that its model leaves out.
