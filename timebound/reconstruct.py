@@ -617,6 +617,8 @@ def finish(requested: str, planned: str, reason: str, tensor: np.ndarray, weight
     t_inputs = time.perf_counter() - t0
     times = {}
     holes = guides is not None and guides.sparse()
+    # The filter fills the pixels without a sample of their own as well.
+    filter_fills = costs("fill").predict(weights.size) if holes else 0.0
 
     def done(method, why):
         return Reconstruction(method, why, time.perf_counter() - t0, estimate, cold, times,
@@ -631,7 +633,7 @@ def finish(requested: str, planned: str, reason: str, tensor: np.ndarray, weight
         stop_at = None
         if method == "filter" and time_left != math.inf:
             rest = (max(0.0, shortened_filter(costs, 0).predict(weights.size) - t_inputs)
-                    + (costs("fill").predict(weights.size) if holes else 0.0))
+                    + filter_fills)
             stop_at = t0 + time_left - rest
         image, change, ran = reconstruct(method, tensor, weights, guides, kernel, levels_run,
                                          times, stop_at)
@@ -655,13 +657,12 @@ def finish(requested: str, planned: str, reason: str, tensor: np.ndarray, weight
         """How much of ``method`` still fits, now that the last wave's misfit
         is known: the most levels, up to those planned, whose plain
         prediction does (the planner reserved the cautious one; the inputs,
-        made already, are part of the model's cost; the filter fills holes
-        as well); 0 where none does. OIDN fits whole or not at all."""
+        made already, are part of the model's cost); 0 where none does.
+        OIDN fits whole or not at all."""
         left = time_left - (time.perf_counter() - t0) + t_inputs
         if method != "filter":
             return LEVELS if costs(method).predict(weights.size) <= left else 0
-        if holes:
-            left -= costs("fill").predict(weights.size)
+        left -= filter_fills
         return next((n for n in range(planned_levels, 0, -1)
                      if shortened_filter(costs, n).predict(weights.size) <= left), 0)
 
