@@ -13,7 +13,7 @@ import pytest
 from mitsuba.chi2 import BSDFAdapter, ChiSquareTest, SphericalDomain
 
 import timebound  # noqa: F401  (registers the BSDF)
-from conftest import compare_means, mirror_glass_scene, per_seed_means
+from conftest import compare_means, front_view, mirror_glass_scene, per_seed_means
 
 N = 200_000
 
@@ -245,3 +245,77 @@ def test_tachyon_wood_has_forty_light_rings_in_sixty():
     assert wood.mean() == pytest.approx(0.5 * (2.0 / 3.0) * (2.0 / 3.0))
     with pytest.raises(Exception, match="scale must not be zero"):
         mi.load_dict({"type": "tachyon_wood", "scale": [1, 0, 1]})
+
+
+def _six_materials(res: int = 12, first=(0.7, 0.2, 0.1)) -> mi.Scene:
+    """Six spheres under a point light: three classic materials of one kind
+    (diffuse + Phong, different colours and exponents), one of them a second
+    time, two mirrors of one kind, one with an ambient term (a kind of its
+    own) and one with Tachyon's wood (a varying texture)."""
+    materials = [
+        {"diffuse_reflectance": {"type": "rgb", "value": list(first)},
+         "highlight_reflectance": 0.2, "exponent": 5.0},
+        {"diffuse_reflectance": {"type": "rgb", "value": [0.1, 0.6, 0.2]},
+         "highlight_reflectance": 0.3, "exponent": 40.0},
+        {"diffuse_reflectance": 0.4, "highlight_reflectance": 0.1, "exponent": 12.0},
+        {"diffuse_reflectance": 0.2, "specular_reflectance": 0.6},
+        {"diffuse_reflectance": 0.3, "specular_reflectance": 0.5},
+        {"diffuse_reflectance": 0.4, "highlight_reflectance": 0.1, "exponent": 12.0,
+         "ambient": 0.1},
+        {"diffuse_reflectance": {"type": "tachyon_wood", "scale": [0.05, 0.05, 0.05]}},
+    ]
+    bsdfs = [mi.load_dict({"type": "classic", **m}) for m in materials]
+    spheres = {f"s{i}": {"type": "sphere", "radius": 0.3, "bsdf": bsdfs[m],
+                         "center": [-0.66 + 0.66 * (i % 3), 0.66 - 0.66 * (i // 3), 0.0]}
+               for i, m in enumerate((0, 1, 2, 0, 3, 4, 5, 6))}
+    floor = {"type": "rectangle", "bsdf": bsdfs[2],
+             "to_world": mi.ScalarTransform4f().translate([0, 0, -1]).scale(3)}
+    light = {"type": "classic_light", "position": [1.0, 1.0, 3.0],
+             "irradiance": {"type": "rgb", "value": 4.0}}
+    return front_view(res, floor=floor, lamp=light, **spheres)
+
+
+def _distinct_bsdfs(scene) -> int:
+    return len({id(shape.bsdf()) for shape in scene.shapes()})
+
+
+def test_shared_materials_render_the_same_image():
+    """One BSDF per kind of constant material, its colours and numbers
+    looked up per shape: the same image as one BSDF per material, from
+    both integrators and in both styles."""
+    from timebound import classic
+    plain, shared = _six_materials(), _six_materials()
+    assert classic.share_materials(shared) == 5      # 3 of one kind, 2 mirrors
+    assert (_distinct_bsdfs(plain), _distinct_bsdfs(shared)) == (7, 4)
+    assert classic.share_materials(shared) == 0      # nothing left to share
+    for style in ("path", "whitted"):
+        images = [np.array(timebound.render(s, spp=16, seed=2, style=style).image)
+                  for s in (plain, shared)]
+        assert images[0].max() > 0.05
+        np.testing.assert_allclose(images[1], images[0], rtol=1e-4, atol=1e-6)
+    path = mi.load_dict({"type": "path", "max_depth": 6})
+    images = [np.array(mi.render(s, integrator=path, spp=16, seed=2)) for s in (plain, shared)]
+    np.testing.assert_allclose(images[1], images[0], rtol=1e-4, atol=1e-6)
+
+
+def test_a_shared_bsdfs_colours_are_its_parameters():
+    """``mi.traverse`` lists one colour per material; changing one in place
+    renders what that material with the new colour renders."""
+    from timebound import classic
+    scene = _six_materials()
+    classic.share_materials(scene)
+    params = mi.traverse(scene)
+    key = next(k for k in params.keys() if k.endswith("diffuse_reflectance")
+               and dr.width(params[k]) == 3)          # the kind with three materials
+    colours = np.array(params[key])                  # channels x materials
+    assert np.allclose(colours[:, 0], (0.7, 0.2, 0.1))
+    colours[:, 0] = (0.1, 0.2, 0.7)
+    params[key] = mi.Color3f(colours)
+    params.update()
+    def render(scene):
+        return np.array(timebound.render(scene, spp=4, seed=1).image)
+    edited = render(scene)
+    expected = render(_six_materials(first=(0.1, 0.2, 0.7)))
+    original = render(_six_materials())
+    assert np.abs(expected - original).max() > 0.05
+    np.testing.assert_allclose(edited, expected, rtol=1e-4, atol=1e-6)

@@ -11,7 +11,7 @@ import drjit as dr
 import numpy as np
 import pytest
 
-import timebound  # noqa: F401  (sets the variant)
+import timebound  # (sets the variant)
 import mitsuba as mi
 
 from timebound.scenes import (SceneFormatError, material_to_bsdf, read_nff, read_nff_with_info,
@@ -235,6 +235,18 @@ def test_equal_materials_share_one_mesh(tmp_path):
     assert info.meshes == 2 and info.triangles == 3
     assert sorted(m.face_count() for m in meshes(scene_dict)) == [1, 2]
 
+
+def test_loaded_materials_of_one_kind_share_one_bsdf(tmp_path):
+    """``timebound.load`` gives three materials of one kind (diffuse,
+    highlight and mirror) one BSDF, and one without a diffuse term its
+    own: a wave's graph calls each BSDF object once."""
+    tri = "p 3\n0 0 0\n1 0 0\n0 1 0\n"
+    body = "".join(f"f {c} 0.7 0.3 {n} 0 1\n" + tri for c, n in
+                   (("1 0 0", 5), ("0 1 0", 20), ("0 0 1", 40)))
+    path = write(tmp_path, body + "f 1 1 1 0 1 0 0 1\n" + tri)
+    scene = timebound.load(path)
+    assert len(scene.shapes()) == 4
+    assert len({id(shape.bsdf()) for shape in scene.shapes()}) == 2
 
 def test_image_is_not_mirrored(tmp_path):
     """The camera of HEADER looks along +y with up +z, so NFF-SPEC's right

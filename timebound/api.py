@@ -12,6 +12,7 @@ from pathlib import Path
 import mitsuba as mi
 import numpy as np
 
+from . import classic
 from .options import RenderOptions
 from . import planner, reconstruct
 from .film import warm_up as film_warm_up
@@ -84,21 +85,27 @@ def load_with_info(scene):
     if isinstance(scene, dict):
         return _unwrap_option_errors(mi.load_dict, scene), None
     if isinstance(scene, (str, os.PathLike)):
-        path = Path(scene)
-        if not path.exists():
-            raise FileNotFoundError(f"{path}: no such scene file")
-        if path.suffix.lower() == ".xml":
-            return _unwrap_option_errors(mi.load_file, str(path)), None
-        from .scenes import READERS, load_scene
-        if path.suffix.lower() in READERS:
-            # Files of other renderers name no integrator: Mitsuba's path,
-            # with the file's ray depth where it has one, renders them with
-            # mi.render, and timebound.render takes its max_depth.
-            return load_scene(path)
-        raise ValueError(f"{path}: unsupported scene format {path.suffix!r} (expected .xml "
-                         f"or {', '.join(sorted(READERS))})")
+        loaded, info = _load_file(Path(scene))
+        # The scene is ours: its classic materials can share one BSDF per kind.
+        classic.share_materials(loaded)
+        return loaded, info
     raise TypeError(f"expected an mi.Scene, a scene dict or a file path, got "
                     f"{type(scene).__name__}")
+
+
+def _load_file(path: Path):
+    if not path.exists():
+        raise FileNotFoundError(f"{path}: no such scene file")
+    if path.suffix.lower() == ".xml":
+        return _unwrap_option_errors(mi.load_file, str(path)), None
+    from .scenes import READERS, load_scene
+    if path.suffix.lower() in READERS:
+        # Files of other renderers name no integrator: Mitsuba's path,
+        # with the file's ray depth where it has one, renders them with
+        # mi.render, and timebound.render takes its max_depth.
+        return load_scene(path)
+    raise ValueError(f"{path}: unsupported scene format {path.suffix!r} (expected .xml "
+                     f"or {', '.join(sorted(READERS))})")
 
 
 def _unwrap_option_errors(loader, source):

@@ -49,6 +49,7 @@ from __future__ import annotations
 
 import drjit as dr
 import mitsuba as mi
+import numpy as np
 
 HIGHLIGHTS = ("phong", "blinn")
 
@@ -60,6 +61,12 @@ _LOBE_FLAGS = {
     "mirror": lambda: mi.BSDFFlags.DeltaReflection,
     "transmission": lambda: mi.BSDFFlags.DeltaTransmission,
 }
+
+
+#: Lobe (or ``"ambient"``) -> its property.
+_PARAMETERS = {"diffuse": "diffuse_reflectance", "highlight": "highlight_reflectance",
+               "mirror": "specular_reflectance", "transmission": "specular_transmittance",
+               "ambient": "ambient"}
 
 
 def highlight_albedo(weight: float, exponent: float, model: str = "phong") -> float:
@@ -95,7 +102,7 @@ class ClassicBSDF(mi.BSDF):
             raise ValueError(f"classic BSDF: ior must be a positive finite number, "
                              f"got {self.ior!r}")
         self.present = [lobe for lobe in _LOBES if self.textures[lobe].mean() > 0.0]
-        self.has_ambient = self.ambient_texture.mean() > 0.0
+        self.has_ambient = bool(self.ambient_texture.mean() > 0.0)
         self.straight_through = "transmission" in self.present and self.ior == 1.0
         two_sided = mi.BSDFFlags.FrontSide | mi.BSDFFlags.BackSide
         self.m_components = [_LOBE_FLAGS[lobe]() | two_sided for lobe in self.present]
@@ -103,6 +110,38 @@ class ClassicBSDF(mi.BSDF):
         for component in self.m_components:
             flags |= component
         self.m_flags = flags
+        #: The materials of the shapes when the BSDF stands for several
+        #: (:func:`share_materials`); None: the textures and numbers above.
+        self.table: MaterialTable | None = None
+
+    # ---- the material at the hit ---------------------------------------------
+    def weight(self, lobe: str, si, active) -> mi.Color3f:
+        """The weight (texture value) of ``lobe`` or of ``"ambient"`` at the hit."""
+        if self.table is not None:
+            return self.table.colour(lobe, si, active)
+        return self.texture(lobe).eval(si, active)
+
+    def texture(self, lobe: str) -> mi.Texture:
+        """The texture of ``lobe`` or of ``"ambient"`` (of this material's
+        own; a shared BSDF's are in its table)."""
+        return self.ambient_texture if lobe == "ambient" else self.textures[lobe]
+
+    def _number(self, name: str, si, active):
+        """``exponent`` or ``ior`` at the hit (a Python float when unshared)."""
+        if self.table is not None:
+            return self.table.number(name, si, active)
+        return getattr(self, name)
+
+    def kind(self) -> tuple:
+        """What the code of this BSDF depends on: its lobes, highlight model,
+        straight-through transmission and ambient term. BSDFs of one kind
+        differ only in their textures' values and their numbers."""
+        return (tuple(self.present), self.highlight_model, self.straight_through,
+                self.has_ambient)
+
+    def is_constant(self) -> bool:
+        """Whether every texture is the same everywhere (no image, no wood)."""
+        return all(not self.texture(lobe).is_spatially_varying() for lobe in _PARAMETERS)
 
     # ---- lobe selection ----------------------------------------------------
     def _enabled(self, ctx: mi.BSDFContext) -> dict:
@@ -116,20 +155,25 @@ class ClassicBSDF(mi.BSDF):
                 enabled[lobe] = index
         return enabled
 
-    def _probabilities(self, enabled: dict, si, active) -> dict:
+    def _weights(self, enabled: dict, si, active) -> dict:
+        """Each enabled lobe's weight at the hit, evaluated once per call
+        (the lobe probabilities and the lobes' values both need it)."""
+        return {lobe: self.weight(lobe, si, active) for lobe in enabled}
+
+    @staticmethod
+    def _probabilities(weights: dict) -> dict:
         """Selection probability of each enabled lobe at the hit."""
-        weights = {lobe: dr.maximum(dr.mean(self.textures[lobe].eval(si, active)), 0.0)
-                   for lobe in enabled}
+        means = {lobe: dr.maximum(dr.mean(w), 0.0) for lobe, w in weights.items()}
         total = mi.Float(0.0)
-        for w in weights.values():
-            total += w
+        for m in means.values():
+            total += m
         inv = dr.select(total > 0.0, dr.rcp(total), 0.0)
-        return {lobe: w * inv for lobe, w in weights.items()}
+        return {lobe: m * inv for lobe, m in means.items()}
 
     # ---- smooth lobes --------------------------------------------------------
-    def _highlight(self, wi, wo):
-        """(cos^n value, pdf of wo) of the highlight lobe in the flipped frame."""
-        n = self.exponent
+    def _highlight(self, n, wi, wo):
+        """(cos^n value, pdf of wo) of the highlight lobe of exponent ``n``
+        in the flipped frame."""
         if self.highlight_model == "phong":
             r = mi.Vector3f(-wi.x, -wi.y, wi.z)
             cos_a = dr.dot(r, wo)
@@ -141,20 +185,18 @@ class ClassicBSDF(mi.BSDF):
             pdf = (n + 1.0) * dr.inv_two_pi * lobe / (4.0 * dr.maximum(dr.dot(wo, h), 1e-12))
         return lobe, pdf
 
-    def _eval_pdf_smooth(self, enabled, prob, si, wi, wo, active):
+    def _eval_pdf_smooth(self, weights, prob, n, wi, wo, active):
         """Sum of the enabled smooth lobes' f*cos, and their mixture pdf,
         for flipped-frame directions (wi.z >= 0)."""
         value = mi.Color3f(0.0)
         pdf = mi.Float(0.0)
         upper = active & (wo.z > 0.0) & (wi.z > 0.0)
-        if "diffuse" in enabled:
-            kd = self.textures["diffuse"].eval(si, upper)
-            value += kd * (dr.inv_pi * wo.z)
+        if "diffuse" in weights:
+            value += weights["diffuse"] * (dr.inv_pi * wo.z)
             pdf += prob["diffuse"] * (dr.inv_pi * wo.z)
-        if "highlight" in enabled:
-            h = self.textures["highlight"].eval(si, upper)
-            lobe, lobe_pdf = self._highlight(wi, wo)
-            value += h * (dr.inv_pi * lobe * wo.z)
+        if "highlight" in weights:
+            lobe, lobe_pdf = self._highlight(n, wi, wo)
+            value += weights["highlight"] * (dr.inv_pi * lobe * wo.z)
             pdf += prob["highlight"] * lobe_pdf
         return dr.select(upper, value, 0.0), dr.select(upper, pdf, 0.0)
 
@@ -168,9 +210,15 @@ class ClassicBSDF(mi.BSDF):
         enabled = self._enabled(ctx)
         if not ("diffuse" in enabled or "highlight" in enabled):
             return mi.Color3f(0.0), mi.Float(0.0)
-        prob = self._probabilities(enabled, si, active)
+        weights = self._weights(enabled, si, active)
+        prob = self._probabilities(weights)
         wi_f, wo_f = self._flipped(si, wo)
-        return self._eval_pdf_smooth(enabled, prob, si, wi_f, wo_f, active)
+        return self._eval_pdf_smooth(weights, prob, self._exponent(enabled, si, active), wi_f,
+                                     wo_f, active)
+
+    def _exponent(self, enabled, si, active):
+        """The highlight's exponent at the hit, where the highlight is enabled."""
+        return self._number("exponent", si, active) if "highlight" in enabled else None
 
     def eval(self, ctx, si, wo, active=True):
         return self.eval_pdf(ctx, si, wo, active)[0]
@@ -178,7 +226,7 @@ class ClassicBSDF(mi.BSDF):
     def eval_diffuse_reflectance(self, si, active=True):
         """Kd·C alone (the default would add the highlight seen along the
         normal): the albedo that reconstruction demodulates by."""
-        return self.textures["diffuse"].eval(si, active)
+        return self.weight("diffuse", si, active)
 
     def pdf(self, ctx, si, wo, active=True):
         return self.eval_pdf(ctx, si, wo, active)[1]
@@ -190,7 +238,9 @@ class ClassicBSDF(mi.BSDF):
         bs.eta = 1.0
         if not enabled:
             return bs, mi.Color3f(0.0)
-        prob = self._probabilities(enabled, si, active)
+        weights = self._weights(enabled, si, active)
+        prob = self._probabilities(weights)
+        n = self._exponent(enabled, si, active)
         wi_f = mi.Vector3f(si.wi.x, si.wi.y, dr.abs(si.wi.z))
         wo_f = mi.Vector3f(0.0, 0.0, 1.0)
         weight = mi.Color3f(0.0)
@@ -206,22 +256,22 @@ class ClassicBSDF(mi.BSDF):
                 wo_f[chosen] = mi.warp.square_to_cosine_hemisphere(sample2)
                 smooth |= chosen
             elif lobe == "highlight":
-                wo_f[chosen] = self._sample_highlight(wi_f, sample2)
+                wo_f[chosen] = self._sample_highlight(n, wi_f, sample2)
                 smooth |= chosen
             elif lobe == "mirror":
                 wo_f[chosen] = mi.Vector3f(-wi_f.x, -wi_f.y, wi_f.z)
-                weight[chosen] = self.textures["mirror"].eval(si, chosen) / prob[lobe]
+                weight[chosen] = weights["mirror"] / prob[lobe]
                 pdf[chosen] = prob[lobe]
             else:
-                wo_t, ok = self._transmit(si, wi_f)
+                wo_t, ok = self._transmit(si, wi_f, active)
                 chosen &= ok
                 wo_f[chosen] = wo_t
-                weight[chosen] = self.textures["transmission"].eval(si, chosen) / prob[lobe]
+                weight[chosen] = weights["transmission"] / prob[lobe]
                 pdf[chosen] = prob[lobe]
             sampled_type[chosen] = mi.UInt32(+_LOBE_FLAGS[lobe]())
             component[chosen] = index
         if "diffuse" in enabled or "highlight" in enabled:
-            value, smooth_pdf = self._eval_pdf_smooth(enabled, prob, si, wi_f, wo_f, smooth)
+            value, smooth_pdf = self._eval_pdf_smooth(weights, prob, n, wi_f, wo_f, smooth)
             smooth &= smooth_pdf > 0.0
             weight[smooth] = value / smooth_pdf
             pdf[smooth] = smooth_pdf
@@ -232,9 +282,9 @@ class ClassicBSDF(mi.BSDF):
         bs.sampled_component = component
         return bs, dr.select(valid, weight, 0.0)
 
-    def _sample_highlight(self, wi, sample2):
-        """A direction from the highlight lobe (flipped frame)."""
-        cos_a = dr.power(sample2.x, 1.0 / (self.exponent + 1.0))
+    def _sample_highlight(self, n, wi, sample2):
+        """A direction from the highlight lobe of exponent ``n`` (flipped frame)."""
+        cos_a = dr.power(sample2.x, 1.0 / (n + 1.0))
         sin_a = dr.safe_sqrt(1.0 - dr.square(cos_a))
         sin_p, cos_p = dr.sincos(dr.two_pi * sample2.y)
         local = mi.Vector3f(sin_a * cos_p, sin_a * sin_p, cos_a)
@@ -242,29 +292,116 @@ class ClassicBSDF(mi.BSDF):
             return mi.Frame3f(mi.Vector3f(-wi.x, -wi.y, wi.z)).to_world(local)
         return mi.reflect(wi, local)
 
-    def _transmit(self, si, wi):
+    def _transmit(self, si, wi, active):
         """The transmitted direction in the flipped frame (it leaves through
         -z), and whether there is one (none at total internal reflection).
         ``si.wi.z > 0``: the ray comes from the normal's side, the outside,
         and enters the medium."""
-        if self.ior == 1.0:
+        if self.straight_through:
             return -wi, mi.Bool(True)
-        eta = dr.select(si.wi.z > 0.0, self.ior, 1.0 / self.ior)
+        ior = self._number("ior", si, active)
+        eta = dr.select(si.wi.z > 0.0, ior, dr.rcp(ior))
         inv_eta = dr.rcp(eta)
         cos_t2 = 1.0 - dr.square(inv_eta) * (1.0 - dr.square(wi.z))
         cos_t = dr.safe_sqrt(cos_t2)
         return mi.Vector3f(-wi.x * inv_eta, -wi.y * inv_eta, -cos_t), cos_t2 > 0.0
 
     def traverse(self, callback):
-        for lobe, name in (("diffuse", "diffuse_reflectance"),
-                           ("highlight", "highlight_reflectance"),
-                           ("mirror", "specular_reflectance"),
-                           ("transmission", "specular_transmittance")):
-            callback.put(name, self.textures[lobe], mi.ParamFlags.Differentiable)
+        for lobe, name in _PARAMETERS.items():
+            if self.table is not None:      # one colour per material, in place
+                callback.put(name, self.table.colours[lobe], mi.ParamFlags.Differentiable)
+            elif lobe != "ambient":
+                callback.put(name, self.textures[lobe], mi.ParamFlags.Differentiable)
 
     def to_string(self):
+        if self.table is not None:
+            return (f"ClassicBSDF[lobes={self.present}, highlight={self.highlight_model!r}, "
+                    f"shared by {self.table.shapes} shapes of {self.table.materials} "
+                    f"materials]")
         return (f"ClassicBSDF[lobes={self.present}, exponent={self.exponent}, "
                 f"highlight={self.highlight_model!r}, ior={self.ior}]")
+
+
+class MaterialTable:
+    """The textures and numbers of several classic materials of one kind
+    (:meth:`ClassicBSDF.kind`), and which material each shape has.
+
+    A wave's graph calls a BSDF's Python once per BSDF object: on Tachyon's
+    ``sc98.dat`` (11 classic materials) that was half of a small wave's
+    time. One BSDF per kind that looks its weights up per lane, by the
+    registry index of the shape hit, gives the same image with one call.
+    Only materials whose textures are constants share: a varying texture
+    (an image, Tachyon's wood) would be a call nested in the BSDF's, which
+    cost more than the calls saved (13.6 against 6.6 ms a wave of 1024
+    lanes on ``sc98.dat``).
+    """
+
+    def __init__(self, members: list[tuple[mi.Shape, ClassicBSDF]]):
+        # Only their values: a wave's graph calls every BSDF alive, used or not.
+        materials = list({id(bsdf): bsdf for _, bsdf in members}.values())
+        row_of = {id(bsdf): row for row, bsdf in enumerate(materials)}
+        shape_ids = [registry_index(mi.ShapePtr(shape)) for shape, _ in members]
+        rows = np.zeros(max(shape_ids) + 1, dtype=np.uint32)
+        rows[shape_ids] = [row_of[id(bsdf)] for _, bsdf in members]
+        self.row_of_shape = mi.UInt32(rows)
+        nowhere = dr.zeros(mi.SurfaceInteraction3f)
+        self.colours = {lobe: mi.Color3f(np.concatenate(
+            [np.array(bsdf.texture(lobe).eval(nowhere)) for bsdf in materials], axis=1))
+            for lobe in _PARAMETERS}
+        self.numbers = {name: mi.Float([getattr(bsdf, name) for bsdf in materials])
+                        for name in ("exponent", "ior")}
+        self.shapes, self.materials = len(members), len(materials)
+
+    def _row(self, si, active):
+        shape = dr.reinterpret_array(mi.UInt32, si.shape)
+        known = active & (shape < dr.width(self.row_of_shape))
+        return dr.gather(mi.UInt32, self.row_of_shape, shape, known), known
+
+    def colour(self, lobe: str, si, active) -> mi.Color3f:
+        row, known = self._row(si, active)
+        return dr.gather(mi.Color3f, self.colours[lobe], row, known)
+
+    def number(self, name: str, si, active) -> mi.Float:
+        row, known = self._row(si, active)
+        # 1 where unknown: an exponent and an ior must stay finite and positive.
+        return dr.select(known, dr.gather(mi.Float, self.numbers[name], row, known), 1.0)
+
+
+def registry_index(pointer) -> int:
+    """The registry index that a one-element pointer array holds
+    (``mi.ShapePtr(shape)``: what ``si.shape`` holds for hits on it)."""
+    return int(dr.reinterpret_array(mi.UInt32, pointer)[0])
+
+
+def share_materials(scene: mi.Scene) -> int:
+    """Give the shapes of ``scene`` one classic BSDF per kind of material
+    (:class:`MaterialTable`) in place of one per material, where the
+    materials' textures are constants. The image is unchanged. Returns how
+    many BSDFs it replaced. ``timebound.load`` does this for the files it
+    reads; a shared BSDF's parameters (``mi.traverse``) are its colours,
+    one per material."""
+    groups: dict[tuple, list] = {}
+    for shape in scene.shapes():
+        bsdf = shape.bsdf()
+        if isinstance(bsdf, ClassicBSDF) and bsdf.table is None and bsdf.is_constant():
+            groups.setdefault(bsdf.kind(), []).append((shape, bsdf))
+    replaced = 0
+    for (lobes, highlight, straight_through, has_ambient), members in groups.items():
+        distinct = {id(bsdf) for _, bsdf in members}
+        if len(distinct) < 2:
+            continue
+        example = members[0][1]
+        # Placeholders of the same kind: the table supplies every number.
+        shared = mi.load_dict({"type": "classic", "highlight": highlight,
+                               "ior": example.ior if not straight_through else 1.0,
+                               **{_PARAMETERS[lobe]: 1.0 if lobe in lobes else 0.0
+                                  for lobe in _LOBES},
+                               "ambient": 1.0 if has_ambient else 0.0})
+        shared.table = MaterialTable(members)
+        for shape, _ in members:
+            shape.set_bsdf(shared)
+        replaced += len(distinct)
+    return replaced
 
 
 class ClassicLight(mi.Emitter):
@@ -403,7 +540,7 @@ def ambient(bsdf: mi.BSDFPtr, si: mi.SurfaceInteraction3f, active) -> mi.Color3f
     every other BSDF), for ``style="whitted"``."""
     def term(self, si, active):
         if isinstance(self, ClassicBSDF) and self.has_ambient:
-            return self.ambient_texture.eval(si, active)
+            return self.weight("ambient", si, active)
         return mi.Color3f(0.0)
     return dr.dispatch(bsdf, term, si, active)
 
@@ -415,7 +552,7 @@ def straight_transmittance(bsdf: mi.BSDFPtr, si: mi.SurfaceInteraction3f,
     scene has any: ``timebound.analyze(scene).classic_terms``."""
     def term(self, si, active):
         if isinstance(self, ClassicBSDF) and self.straight_through:
-            return self.textures["transmission"].eval(si, active)
+            return self.weight("transmission", si, active)
         return mi.Color3f(0.0)
     return dr.dispatch(bsdf, term, si, active)
 
