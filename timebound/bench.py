@@ -35,6 +35,8 @@ Studies:
   with ``fill`` and with the filter at every number of its levels.
 * ``adaptive``: the ``adaptive`` policy against ``weight`` at equal spp,
   complete renders: where the samples go, apart from how fast.
+* ``wave-cost``: what a wave costs on the classic scenes with one classic
+  BSDF per material, one per kind, and another scene alive beside it.
 """
 
 from __future__ import annotations
@@ -52,7 +54,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import accumulation, adaptive_study, fill_study, levels_study, stress
+from . import accumulation, adaptive_study, fill_study, levels_study, stress, wave_cost_study
 
 ROOT = Path(__file__).resolve().parents[1]
 BENCHMARKS_MD = ROOT / "BENCHMARKS.md"
@@ -711,7 +713,8 @@ STUDIES = {"equal-spp": equal_spp, "profile": profile, "specialize": specialize,
            "selection": selection, "load": load, "accumulation": accumulation.study,
            "stress": stress.study,
            "deadline": deadline, "error": error, "hole-filling": fill_study.study,
-           "filter-levels": levels_study.study, "adaptive": adaptive_study.study}
+           "filter-levels": levels_study.study, "adaptive": adaptive_study.study,
+           "wave-cost": wave_cost_study.study}
 
 
 #: The processes a study starts (one method or scene each): worker and its arguments.
@@ -723,6 +726,8 @@ WORKERS = {
                                         ("--reps", int), ("--ref-spp", int))),
     "_error": (error_worker, (("--method", str), ("--seeds", int), ("--ref-spp", int))),
     "_profile": (profile_worker, (("--scene", str), ("--spp", int), ("--max-depth", int))),
+    "_wave_cost": (wave_cost_study.worker, (("--scene", str), ("--loading", str),
+                                            ("--alive", str))),
 }
 
 
@@ -738,7 +743,8 @@ STEPS = {"equal-spp": lambda rounds: rounds * len(EQUAL_SPP_METHODS),
          "error": lambda rounds: len(ERROR_METHODS),
          "hole-filling": lambda rounds: len(fill_study.cells()),
          "filter-levels": lambda rounds: len(levels_study.cells()),
-         "adaptive": lambda rounds: len(adaptive_study.SCENES)}
+         "adaptive": lambda rounds: len(adaptive_study.SCENES),
+         "wave-cost": lambda rounds: rounds * len(wave_cost_study.cases())}
 #: ``--full``: the real study (rounds, reps); the defaults take minutes.
 FULL = (5, 5)
 
