@@ -17,7 +17,7 @@ import mitsuba as mi
 from timebound.scenes import (SceneFormatError, material_to_bsdf, read_nff, read_nff_with_info,
                               to_dict)
 from timebound.scenes import nff
-from conftest import mesh_arrays, meshes
+from conftest import compare_means, mesh_arrays, meshes, per_seed_means
 
 SPD = Path(__file__).resolve().parents[2] / "shared" / "scenes" / "spd"
 SPD_FILES = sorted(SPD.glob("*.nff")) if SPD.is_dir() else []
@@ -247,6 +247,41 @@ def test_loaded_materials_of_one_kind_share_one_bsdf(tmp_path):
     scene = timebound.load(path)
     assert len(scene.shapes()) == 4
     assert len({id(shape.bsdf()) for shape in scene.shapes()}) == 2
+
+def _spheres_of_three_kinds(tmp_path) -> Path:
+    """Four opaque spheres of one material, a glass one and one turned
+    inside out (negative radius)."""
+    opaque = "".join(f"s {x} {y} {z} 0.8\n" for x, y, z in
+                     ((-2, 0, 0), (0, 0, 0), (2, 0, 0), (0, 2, 1.5)))
+    glass = "f 0.6 0.8 1 0.1 0.3 20 0.6 1.5\ns 1 -2 -1.5 0.7\n"
+    inside_out = "f 1 0.5 0.2 0.8 0 0 0 1\ns -1.5 -1 -1.8 -0.6\n"
+    return write(tmp_path, opaque + glass + inside_out)
+
+
+def test_opaque_spheres_of_a_material_load_as_one_shape(tmp_path):
+    """A wave calls every shape object: the four opaque spheres become one
+    ``ellipsoids`` shape; the glass sphere (a ray inside it must find its
+    way out) and the inside-out one stay spheres. The reader's dict keeps
+    them all."""
+    path = _spheres_of_three_kinds(tmp_path)
+    names = sorted(shape.class_name() for shape in timebound.load(path).shapes())
+    assert names == ["Ellipsoids", "Sphere", "Sphere"]
+    assert sum(v.get("type") == "sphere" for v in read_nff(path).values()
+               if isinstance(v, dict)) == 6
+
+
+def test_spheres_as_one_shape_render_the_image_of_the_spheres(tmp_path):
+    path = _spheres_of_three_kinds(tmp_path)
+    batched, spheres = timebound.load(path), mi.load_dict(read_nff(path))
+    seeds = range(8)
+    ours = per_seed_means(lambda s: timebound.render(batched, spp=16, seed=s,
+                                                     max_depth=6).image, seeds)
+    theirs = per_seed_means(lambda s: timebound.render(spheres, spp=16, seed=1000 + s,
+                                                       max_depth=6).image, seeds)
+    assert ours.mean() > 0.02
+    same, figures = compare_means(ours, theirs)
+    assert same, figures
+
 
 def test_image_is_not_mirrored(tmp_path):
     """The camera of HEADER looks along +y with up +z, so NFF-SPEC's right

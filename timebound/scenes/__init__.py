@@ -40,10 +40,14 @@ def load_scene(path: str | os.PathLike, **options):
     ``path`` integrator of the file's ray depth where the dict names none
     (so that ``mi.render`` renders it as the file asks). Built on one
     thread: Mitsuba's parallel build of thousands of small shapes (the
-    SPD's spheres) is slower on two cores than a serial one."""
+    SPD's spheres) is slower on two cores than a serial one. The opaque
+    spheres of each material become one shape
+    (:func:`timebound.scenes.spheres.batch_spheres`)."""
     import mitsuba as mi
+    from .spheres import batch_spheres
     scene, info = to_dict_with_info(path, **options)
     scene.setdefault("integrator", {"type": "path", "max_depth": getattr(info, "max_depth", -1)})
+    batch_spheres(scene)
     return mi.load_dict(scene, parallel=False), info
 
 
