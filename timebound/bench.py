@@ -35,8 +35,9 @@ Studies:
   with ``fill`` and with the filter at every number of its levels.
 * ``adaptive``: the ``adaptive`` policy against ``weight`` at equal spp,
   complete renders: where the samples go, apart from how fast.
-* ``wave-cost``: what a wave costs on the classic scenes with one classic
-  BSDF per material, one per kind, and another scene alive beside it.
+* ``wave-cost``: what a wave costs on the classic scenes as the readers
+  build them, as ``timebound.load`` gives them (spheres batched, classic
+  BSDFs shared), and with another scene alive beside it.
 """
 
 from __future__ import annotations

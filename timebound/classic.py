@@ -117,20 +117,23 @@ class ClassicBSDF(mi.BSDF):
     # ---- the material at the hit ---------------------------------------------
     def weight(self, lobe: str, si, active) -> mi.Color3f:
         """The weight (texture value) of ``lobe`` or of ``"ambient"`` at the hit."""
-        if self.table is not None:
-            return self.table.colour(lobe, si, active)
-        return self.texture(lobe).eval(si, active)
+        return self._material(si, active)[0](lobe)
+
+    def _material(self, si, active):
+        """The material at the hits, as two functions: lobe (or
+        ``"ambient"``) -> weight, and ``"exponent"``/``"ior"`` -> number (a
+        Python float when unshared). A shared BSDF finds its row once."""
+        if self.table is None:
+            return (lambda lobe: self.texture(lobe).eval(si, active)), \
+                (lambda name: getattr(self, name))
+        row, known = self.table.row(si, active)
+        return (lambda lobe: self.table.colour(lobe, row, known)), \
+            (lambda name: self.table.number(name, row, known))
 
     def texture(self, lobe: str) -> mi.Texture:
         """The texture of ``lobe`` or of ``"ambient"`` (of this material's
         own; a shared BSDF's are in its table)."""
         return self.ambient_texture if lobe == "ambient" else self.textures[lobe]
-
-    def _number(self, name: str, si, active):
-        """``exponent`` or ``ior`` at the hit (a Python float when unshared)."""
-        if self.table is not None:
-            return self.table.number(name, si, active)
-        return getattr(self, name)
 
     def kind(self) -> tuple:
         """What the code of this BSDF depends on: its lobes, highlight model,
@@ -155,10 +158,11 @@ class ClassicBSDF(mi.BSDF):
                 enabled[lobe] = index
         return enabled
 
-    def _weights(self, enabled: dict, si, active) -> dict:
+    @staticmethod
+    def _weights(enabled: dict, weight_of) -> dict:
         """Each enabled lobe's weight at the hit, evaluated once per call
         (the lobe probabilities and the lobes' values both need it)."""
-        return {lobe: self.weight(lobe, si, active) for lobe in enabled}
+        return {lobe: weight_of(lobe) for lobe in enabled}
 
     @staticmethod
     def _probabilities(weights: dict) -> dict:
@@ -210,15 +214,17 @@ class ClassicBSDF(mi.BSDF):
         enabled = self._enabled(ctx)
         if not ("diffuse" in enabled or "highlight" in enabled):
             return mi.Color3f(0.0), mi.Float(0.0)
-        weights = self._weights(enabled, si, active)
+        weight_of, number_of = self._material(si, active)
+        weights = self._weights(enabled, weight_of)
         prob = self._probabilities(weights)
         wi_f, wo_f = self._flipped(si, wo)
-        return self._eval_pdf_smooth(weights, prob, self._exponent(enabled, si, active), wi_f,
+        return self._eval_pdf_smooth(weights, prob, self._exponent(enabled, number_of), wi_f,
                                      wo_f, active)
 
-    def _exponent(self, enabled, si, active):
+    @staticmethod
+    def _exponent(enabled, number_of):
         """The highlight's exponent at the hit, where the highlight is enabled."""
-        return self._number("exponent", si, active) if "highlight" in enabled else None
+        return number_of("exponent") if "highlight" in enabled else None
 
     def eval(self, ctx, si, wo, active=True):
         return self.eval_pdf(ctx, si, wo, active)[0]
@@ -238,9 +244,10 @@ class ClassicBSDF(mi.BSDF):
         bs.eta = 1.0
         if not enabled:
             return bs, mi.Color3f(0.0)
-        weights = self._weights(enabled, si, active)
+        weight_of, number_of = self._material(si, active)
+        weights = self._weights(enabled, weight_of)
         prob = self._probabilities(weights)
-        n = self._exponent(enabled, si, active)
+        n = self._exponent(enabled, number_of)
         wi_f = mi.Vector3f(si.wi.x, si.wi.y, dr.abs(si.wi.z))
         wo_f = mi.Vector3f(0.0, 0.0, 1.0)
         weight = mi.Color3f(0.0)
@@ -263,7 +270,7 @@ class ClassicBSDF(mi.BSDF):
                 weight[chosen] = weights["mirror"] / prob[lobe]
                 pdf[chosen] = prob[lobe]
             else:
-                wo_t, ok = self._transmit(si, wi_f, active)
+                wo_t, ok = self._transmit(si, wi_f, number_of)
                 chosen &= ok
                 wo_f[chosen] = wo_t
                 weight[chosen] = weights["transmission"] / prob[lobe]
@@ -292,14 +299,14 @@ class ClassicBSDF(mi.BSDF):
             return mi.Frame3f(mi.Vector3f(-wi.x, -wi.y, wi.z)).to_world(local)
         return mi.reflect(wi, local)
 
-    def _transmit(self, si, wi, active):
+    def _transmit(self, si, wi, number_of):
         """The transmitted direction in the flipped frame (it leaves through
         -z), and whether there is one (none at total internal reflection).
         ``si.wi.z > 0``: the ray comes from the normal's side, the outside,
         and enters the medium."""
         if self.straight_through:
             return -wi, mi.Bool(True)
-        ior = self._number("ior", si, active)
+        ior = number_of("ior")
         eta = dr.select(si.wi.z > 0.0, ior, dr.rcp(ior))
         inv_eta = dr.rcp(eta)
         cos_t2 = 1.0 - dr.square(inv_eta) * (1.0 - dr.square(wi.z))
@@ -352,17 +359,16 @@ class MaterialTable:
                         for name in ("exponent", "ior")}
         self.shapes, self.materials = len(members), len(materials)
 
-    def _row(self, si, active):
+    def row(self, si, active):
+        """(the material's row, whether the shape is in the table) at the hits."""
         shape = dr.reinterpret_array(mi.UInt32, si.shape)
         known = active & (shape < dr.width(self.row_of_shape))
         return dr.gather(mi.UInt32, self.row_of_shape, shape, known), known
 
-    def colour(self, lobe: str, si, active) -> mi.Color3f:
-        row, known = self._row(si, active)
+    def colour(self, lobe: str, row, known) -> mi.Color3f:
         return dr.gather(mi.Color3f, self.colours[lobe], row, known)
 
-    def number(self, name: str, si, active) -> mi.Float:
-        row, known = self._row(si, active)
+    def number(self, name: str, row, known) -> mi.Float:
         # 1 where unknown: an exponent and an ior must stay finite and positive.
         return dr.select(known, dr.gather(mi.Float, self.numbers[name], row, known), 1.0)
 
