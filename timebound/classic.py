@@ -339,8 +339,7 @@ class MaterialTable:
     registry index of the shape hit, gives the same image with one call.
     Only materials whose textures are constants share: a varying texture
     (an image, Tachyon's wood) would be a call nested in the BSDF's, which
-    cost more than the calls saved (13.6 against 6.6 ms a wave of 1024
-    lanes on ``sc98.dat``).
+    costs more than the calls it saves (on ``sc98.dat``, twice the wave).
     """
 
     def __init__(self, members: list[tuple[mi.Shape, ClassicBSDF]]):

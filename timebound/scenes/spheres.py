@@ -3,9 +3,9 @@
 A wave's graph calls the code of every shape object alive (Dr.Jit's
 symbolic calls trace each registered instance), so a scene of many spheres
 pays for each of them in every wave: the SPD's sphereflake (``balls.nff``,
-820 spheres) cost 106 ms a wave of 1024 lanes, of which 62 ms were the
+820 spheres) cost 98 ms a wave of 1024 lanes, of which 55 ms were the
 graph's Python. Mitsuba's ``ellipsoids`` shape intersects any number of
-spheres in closed form as one shape (2.8 ms a wave there).
+spheres in closed form as one shape (3.2 ms a wave there).
 
 It culls back faces (a ray that starts inside passes out unseen), has no
 texture coordinates, cannot emit and cannot flip its normals: only spheres
