@@ -237,6 +237,26 @@ def test_pixels_that_see_only_a_constant_background_take_one_sample(policy, sky,
     assert np.abs(slow.image[single] - background).max() <= 1e-6
 
 
+def test_batched_spheres_keep_the_background_switch():
+    """Spheres batched into one ``ellipsoids`` shape are bounded by its box:
+    the pixels beyond it still take one sample, and the image is the same."""
+    from timebound.background import single_sample_pixels
+    from timebound.scenes.spheres import batch_spheres
+    scene = _ball_in_view()
+    bsdf = mi.load_dict({"type": "diffuse"})
+    del scene["ball"]
+    for i, x in enumerate((-0.6, 0.6)):
+        scene[f"ball{i}"] = {"type": "sphere", "center": [x, 0, 0], "radius": 0.5, "bsdf": bsdf}
+    assert batch_spheres(scene) == 2
+    scene = mi.load_dict(scene)
+    single = single_sample_pixels(scene, scene.sensors()[0])
+    assert single is not None and 0.2 < single.mean() < 0.9
+    fast = timebound.render(scene, spp=8, seed=4)
+    slow = timebound.render(scene, spp=8, seed=4, specialize=False)
+    assert "one-sample-background" in fast.report.specializations
+    assert np.abs(fast.image - slow.image).max() <= 1e-5 * max(1.0, float(slow.image.max()))
+
+
 class _OwnOrder(timebound.Policy):
     def camera_sample(self, rank):
         return rank % self._pixels, rank // self._pixels

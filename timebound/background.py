@@ -29,10 +29,11 @@ from .analysis import vertex_positions
 #: Shapes tested one by one, at most (the test costs a pass over the tiles
 #: per shape); a scene with more keeps every sample.
 MAX_BOUNDS = 64
-#: Shapes whose ``bbox()`` Mitsuba derives from their parameters. A mesh's
+#: Shapes whose ``bbox()`` Mitsuba derives from their parameters (for
+#: ``Ellipsoids``, batched spheres, the box around them all). A mesh's
 #: bound is read from its vertices: Mitsuba 3.9 leaves the ``bbox()`` of
 #: meshes it merged (those sharing a BSDF) short of their vertices.
-ANALYTIC = {"Sphere", "Rectangle", "Disk", "Cylinder"}
+ANALYTIC = {"Sphere", "Rectangle", "Disk", "Cylinder", "Ellipsoids"}
 #: Pixels (each way) of a tile tested as one: a tile's pyramid holds its
 #: pixels', so a tile that misses every bound has them all miss; testing
 #: tiles rather than pixels costs TILE^2 times less and loses at most a
