@@ -330,7 +330,7 @@ class ClassicBSDF(mi.BSDF):
 
 
 class MaterialTable:
-    """The textures and numbers of several classic materials of one kind
+    """The colours and numbers of several classic materials of one kind
     (:meth:`ClassicBSDF.kind`), and which material each shape has.
 
     A wave's graph calls a BSDF's Python once per BSDF object: on Tachyon's
