@@ -300,11 +300,17 @@ def test_a_reconstruction_model_needs_the_film_size():
 
 def _models(**per_lane):
     """Cost models of the given kinds (seconds per lane, no fixed part;
-    ``filter_level``: a level of the filter, free unless given)."""
+    ``filter_level``: a level of the filter, free unless given;
+    ``paths_features``: waves that record features, as ``paths`` unless
+    given)."""
     from timebound.costmodel import LinearCost
     per_lane = {"filter_level": 0.0, **per_lane}
-    return lambda kind: LinearCost(fixed=0.0, samples=3,
-                                   per_lane=per_lane[kind.split("+")[0].replace("-", "_")])
+
+    def model(kind):
+        name = kind.replace("-", "_").replace("+", "_")
+        return LinearCost(fixed=0.0, samples=3,
+                          per_lane=per_lane.get(name, per_lane.get(name.split("_")[0])))
+    return model
 
 
 def test_auto_plans_the_filter_only_with_time_for_its_samples_and_their_holes():
@@ -321,6 +327,20 @@ def test_auto_plans_the_filter_only_with_time_for_its_samples_and_their_holes():
     slower_fill = _models(paths=1e-5, filter=4e-6, fill=4e-6, oidn=1.0)
     method, why, _ = reconstruct.plan("auto", 0.01, pixels, slower_fill)
     assert method == "fill" and "would not trace 0.25 samples a pixel" in why
+
+
+def test_auto_plans_the_filter_only_where_it_is_worth_the_samples_it_costs():
+    """A 10 ms budget, 1000 pixels: fill's waves trace 10 samples a pixel.
+    Waves that record features at 4 times their cost leave 1.5 beside the
+    filter's 4 ms: a seventh of fill's samples, more error than the
+    filter's five levels remove (they leave 0.27 of fill's error at equal
+    samples at most); at 1.5 times their cost, 4 a pixel: the filter."""
+    pixels = 1000
+    costly = _models(paths=1e-6, paths_features=4e-6, filter=4e-6, fill=1e-6, oidn=1.0)
+    method, why, _ = reconstruct.plan("auto", 0.01, pixels, costly)
+    assert method == "fill" and "more error than it removes" in why
+    cheaper = _models(paths=1e-6, paths_features=1.5e-6, filter=4e-6, fill=1e-6, oidn=1.0)
+    assert reconstruct.plan("auto", 0.01, pixels, cheaper)[::2] == ("filter", 5)
 
 
 def test_auto_plans_the_most_levels_of_the_filter_that_fit():

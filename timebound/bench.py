@@ -402,8 +402,9 @@ def error(rounds: int, reps: int, progress=print, ref_spp: int = 512) -> str:
 
     methods = list(ERROR_METHODS)
     header = ("| scene | budget (s) | " + " | ".join(methods)
-              + " | auto used (ms) | auto / none | auto / Mitsuba progressive |")
-    rule = "|---|---|" + "---|" * (len(methods) + 3)
+              + " | auto used (ms) | auto / none | auto / Mitsuba progressive "
+              "| Mitsuba progressive took (s) |")
+    rule = "|---|---|" + "---|" * (len(methods) + 4)
     lines = [f"Scenes {scenes}; "
              f"each method in its own process after its warm-up; {max(1, reps)} seeds; "
              f"reference: Mitsuba `path`, {ref_spp} spp. `auto`, `none`, `filter`, `oidn`: "
@@ -411,9 +412,10 @@ def error(rounds: int, reps: int, progress=print, ref_spp: int = 512) -> str:
              f"`random`: "
              f"those policies, holes filled only. Median relMSE (lower is better); the "
              f"last columns: what `auto` used and its median reconstruction time, and its "
-             f"error over that of `none` and of Mitsuba progressive. "
+             f"error over that of `none` and of Mitsuba progressive, and the median time "
+             f"Mitsuba progressive took (at least one pass, however short the budget). "
              f"All rows: `docs/bench/error.csv`; plots: `docs/bench/error-*.png`.", "",
-             header, rule]
+             *_error_goals(rows, median, names), "", header, rule]
     for key, title in (("relmse", "relMSE"), ("flip", "FLIP (HDR)")):
         if key != "relmse":
             lines += ["", f"Median {title}:", "", header, rule]
@@ -424,8 +426,48 @@ def error(rounds: int, reps: int, progress=print, ref_spp: int = 512) -> str:
                 lines.append(f"| {scene} | {budget:g} | " + " | ".join(
                     f"{vals[m]:.4g}" for m in methods)
                     + f" | {used(scene, budget)} | {auto / vals['none']:.2f} | "
-                    f"{auto / vals['mitsuba-progressive']:.2f} |")
+                    f"{auto / vals['mitsuba-progressive']:.2f} | "
+                    f"{median(scene, 'mitsuba-progressive', budget, 'elapsed'):.3f} |")
     return "\n".join(lines)
+
+
+def _error_goals(rows, median, names, budgets=ERROR_BUDGETS) -> list:
+    """The error study's goals, counted over its cells (median relMSE): at or
+    below the best Mitsuba baseline, below half of it and 4x below Mitsuba
+    progressive at budgets of one 1-spp pass or less (the pass: progressive's
+    median time over its renders of one pass), at or below ``none``; and the
+    cells where progressive took longer than the budget."""
+    def one_pass(scene):
+        times = [r["elapsed"] for r in rows if r["scene"] == scene
+                 and r["method"] == "mitsuba-progressive" and r["work"] == 1]
+        return float(np.median(times)) if times else 0.0
+    cells = short = at_best = half = quarter = at_none = 0
+    overran = []
+    for scene in names:
+        pass_time = one_pass(scene)
+        for budget in budgets:
+            auto = median(scene, DEFAULT_METHOD, budget, "relmse")
+            progressive = median(scene, "mitsuba-progressive", budget, "relmse")
+            best = min(progressive, median(scene, "mitsuba-spp", budget, "relmse"))
+            cells += 1
+            at_best += auto <= best
+            at_none += auto <= median(scene, "none", budget, "relmse")
+            if budget <= pass_time:
+                short += 1
+                half += auto < best / 2
+                quarter += auto <= progressive / 4
+            took = median(scene, "mitsuba-progressive", budget, "elapsed")
+            if took > 1.1 * budget:
+                overran.append(f"`{scene}` at {budget:g} s ({took:.3f} s)")
+    lines = [f"Goals, in cells of median relMSE: `{DEFAULT_METHOD}` at or below the best "
+             f"Mitsuba baseline in {at_best} of {cells}; at or below `none` in {at_none} of "
+             f"{cells}; at budgets of one 1-spp pass or less ({short} cells), below half "
+             f"the best baseline in {half} and 4x below Mitsuba progressive in {quarter}."]
+    if overran:
+        lines.append(f"Mitsuba progressive took more than 1.1 times the budget (its first "
+                     f"pass) in {len(overran)} cells, where its ratios compare `auto` at the "
+                     f"budget with progressive at its longer time: {', '.join(overran)}.")
+    return [" ".join(lines)]
 
 
 def _error_plots(rows) -> None:

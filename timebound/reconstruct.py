@@ -61,6 +61,16 @@ FILTER_SHARE = 0.5
 #: predicted.
 OIDN_MIN_SPP = 2
 FILTER_MIN_SPP = 0.25
+#: The relMSE the filter leaves with 1 to LEVELS levels, over that of
+#: filling the holes only from the same samples: the largest ratio of each
+#: in ``timebound bench filter-levels`` (at 1.4-2.6 samples a pixel on four
+#: scenes; see LEVELS). ``auto`` plans the filter only where the samples
+#: its time leaves, divided by this, are more than fill's: the raw error
+#: falls as one over the samples, so the filter must remove more error than
+#: the samples it costs would have. (On ``two-spheres.xml`` at 20 ms, one
+#: level after a fifth of the samples scored 0.11-0.12 against 0.06-0.09
+#: of the raw estimate.)
+FILTER_GAIN = (0.59, 0.49, 0.29, 0.28, 0.27)
 #: ``auto`` skips a guided method when the raw image's estimated relMSE is
 #: below this: the noise left is smaller than the bias a filter adds.
 NOISE_FLOOR = 2e-4
@@ -115,14 +125,15 @@ def plan(requested: str, budget: float | None, pixels: int, costs) -> tuple[str,
         return "fill", "no deadline: the unbiased estimate", LEVELS
     oidn_cost = costs("oidn").reserve(pixels)
 
-    def samples_after(guided_cost):
-        """Camera samples the budget traces besides a guided method: where
-        they would not take every pixel once, the planner also keeps the
-        time to fill the holes (which the guided method then needs too)."""
-        waves = costs("paths+features")     # (a guided method's waves record them)
-        samples = waves.lanes_within(budget - guided_cost)
+    def samples_after(guided_cost, waves="paths+features"):
+        """Camera samples the budget traces besides a guided method (whose
+        waves record features): where they would not take every pixel
+        once, the planner also keeps the time to fill the holes (which the
+        guided method then needs too)."""
+        samples = costs(waves).lanes_within(budget - guided_cost)
         if samples < pixels:
-            samples = waves.lanes_within(budget - guided_cost - costs("fill").reserve(pixels))
+            samples = costs(waves).lanes_within(budget - guided_cost
+                                                - costs("fill").reserve(pixels))
         return samples
     if not oidn_available():
         why_not = "pyoidn is not installed"
@@ -134,18 +145,28 @@ def plan(requested: str, budget: float | None, pixels: int, costs) -> tuple[str,
     else:
         return "oidn", (f"OIDN's predicted {oidn_cost * 1e3:.1f} ms fit {OIDN_SHARE:.0%} of "
                         f"the budget, with time for {OIDN_MIN_SPP}+ samples a pixel"), LEVELS
+    fill_samples = samples_after(0.0, waves="paths")
     for levels in range(LEVELS, 0, -1):
         filter_cost = shortened_filter(costs, levels).reserve(pixels)
-        if (filter_cost <= FILTER_SHARE * budget
-                and samples_after(filter_cost) >= FILTER_MIN_SPP * pixels):
+        samples = samples_after(filter_cost)
+        gain = FILTER_GAIN[levels - 1]
+        if (filter_cost <= FILTER_SHARE * budget and samples >= FILTER_MIN_SPP * pixels
+                and samples > gain * fill_samples):
             of_levels = "" if levels == LEVELS else f" with {levels} of {LEVELS} levels"
             return "filter", (f"the filter's predicted {filter_cost * 1e3:.1f} ms{of_levels} fit "
                               f"{FILTER_SHARE:.0%} of the budget; {why_not}"), levels
+    # (The last level tried is the cheapest: why even that one was refused.)
     if filter_cost > FILTER_SHARE * budget:
         return "fill", (f"not even the filter's {filter_cost * 1e3:.1f} ms with one level fit; "
                         f"{why_not}"), LEVELS
-    return "fill", (f"the time left after the filter's {filter_cost * 1e3:.1f} ms with one "
-                    f"level would not trace {FILTER_MIN_SPP:g} samples a pixel; {why_not}"), LEVELS
+    if samples < FILTER_MIN_SPP * pixels:
+        return "fill", (f"the time left after the filter's {filter_cost * 1e3:.1f} ms with one "
+                        f"level would not trace {FILTER_MIN_SPP:g} samples a pixel; {why_not}"), \
+            LEVELS
+    return "fill", (f"the filter would cost more error than it removes: with one level it "
+                    f"leaves time for {samples} samples, fill for {fill_samples}, and one level "
+                    f"leaves up to {gain:g} of fill's error from the same samples; "
+                    f"{why_not}"), LEVELS
 
 
 def shortened_filter(costs, levels: int):
