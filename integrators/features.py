@@ -50,6 +50,16 @@ class PixelStats:
         self._w = dr.opaque(mi.Int32, self.width)
         self._h = dr.opaque(mi.Int32, self.height)
 
+    def frozen_constants(self) -> tuple:
+        """What the waves that record these sums hold as constants (a
+        frozen wave's key)."""
+        return self.records_primary, self.width, self.height, tuple(self._offset)
+
+    def frozen_arrays(self) -> tuple:
+        """What the waves that record these sums read and write (a frozen
+        wave's arrays)."""
+        return self.primary, self.moments, self._w, self._h
+
     def pixel(self, pos: mi.Point2f) -> mi.UInt32:
         """The pixel a splat position falls in (clamped to the image)."""
         xy = mi.Point2i(dr.floor(pos - self._offset))

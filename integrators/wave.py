@@ -124,6 +124,16 @@ class CameraSetup:
         self.width = dr.opaque(mi.UInt32, int(self.crop_size[0]))
         self.seed = dr.opaque(mi.UInt32, int(seed) & 0xFFFFFFFF)
 
+    def frozen_constants(self) -> tuple:
+        """What :meth:`spawn` holds as constants (a frozen wave's key)."""
+        return (id(self.sensor), type(self.sensor).__name__, tuple(self.crop_size),
+                tuple(self.crop_offset), self.box_filter, self.needs_aperture,
+                self.shutter_open, self.shutter_time)
+
+    def frozen_arrays(self) -> tuple:
+        """What :meth:`spawn` reads (a frozen wave's arrays)."""
+        return self.sensor, self.width, self.seed
+
     def spawn(self, pixel: mi.UInt32, sample: mi.UInt32):
         """Camera ray, ray weight, splat position and RNG for each lane."""
         key_a = pixel ^ (self.seed * 0x9E3779B9)
@@ -422,11 +432,6 @@ def trace_paths(scene: mi.Scene, rec: Records, settings: WaveSettings, stats=Non
     immediate = dataclasses.replace(settings, deferred=False)
     n = dr.width(rec.alive)
     bounces, counts = dr.zeros(mi.UInt32, n), dr.zeros(mi.Vector4u, n)
-    # The radiance enters as an array in memory, not a literal: a loop that
-    # optimises its literals presumes they stay so, which in a scene that
-    # cannot light a path (no emitter, no shape) the radiance does.
-    rec.L = mi.Color3f(rec.L)
-    dr.make_opaque(rec.L)
 
     def body(rec, bounces, counts):
         bounces += mi.UInt32(rec.alive)
@@ -436,6 +441,10 @@ def trace_paths(scene: mi.Scene, rec: Records, settings: WaveSettings, stats=Non
     # Recorded once: with OptimizeLoops Dr.Jit records the body twice (to
     # find the state that does not change), which doubles the Python side of
     # every wave (1.3 ms of 9 on a Tachyon scene) and gains nothing here.
+    # (Without it, state that stays a literal, such as the radiance in a
+    # scene that cannot light a path, needs no copy in memory either: such
+    # a copy, of a wave's width, would be a kernel that a frozen wave
+    # replays at the width it was recorded at.)
     with dr.scoped_set_flag(dr.JitFlag.OptimizeLoops, False):
         rec, bounces, counts = dr.while_loop((rec, bounces, counts),
                                              lambda rec, b, c: rec.alive, body,

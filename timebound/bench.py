@@ -770,7 +770,7 @@ WORKERS = {
     "_error": (error_worker, (("--method", str), ("--seeds", int), ("--ref-spp", int))),
     "_profile": (profile_worker, (("--scene", str), ("--spp", int), ("--max-depth", int))),
     "_wave_cost": (wave_cost_study.worker, (("--scene", str), ("--loading", str),
-                                            ("--alive", str))),
+                                            ("--alive", str), ("--waves", str))),
 }
 
 

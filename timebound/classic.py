@@ -342,6 +342,9 @@ class MaterialTable:
     costs more than the calls it saves (on ``sc98.dat``, twice the wave).
     """
 
+    #: Its arrays, for Dr.Jit's traversal (a frozen wave reads them).
+    DRJIT_STRUCT = {"row_of_shape": mi.UInt32, "colours": dict, "numbers": dict}
+
     def __init__(self, members: list[tuple[mi.Shape, ClassicBSDF]]):
         # Only their values: a wave's graph calls every BSDF alive, used or not.
         materials = list({id(bsdf): bsdf for _, bsdf in members}.values())

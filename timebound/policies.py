@@ -105,6 +105,16 @@ class Policy:
                           _lookup(self._order, later % self._later_pixels, ~first))
         return pixel, dr.select(first, 0, 1 + later // self._later_pixels)
 
+    def camera_arrays(self) -> tuple | None:
+        """What :meth:`camera_sample` reads: its constants and its arrays,
+        for a frozen wave (:mod:`timebound.frozen`); None for a policy
+        with a ``camera_sample`` of its own, whose arrays are not known."""
+        if type(self).camera_sample is not Policy.camera_sample:
+            return None
+        tables = (self._first, self._order)
+        constants = (type(self), tuple(t is None for t in tables), self._first is self._order)
+        return constants, (*tables, self._pixels, self._later_pixels)
+
     def camera_priority(self, rank: np.ndarray) -> np.ndarray:
         return np.zeros(len(rank), np.float32)
 

@@ -20,6 +20,7 @@ import drjit as dr
 import mitsuba as mi
 import numpy as np
 
+from . import frozen
 from .integrators.records import Records
 from .integrators.wave import run_shadow_wave
 
@@ -170,8 +171,7 @@ class Pool:
             rank = (lane % passes) * dr.opaque(mi.UInt32, size) + lane // passes
         else:
             rank = lane
-        out, bounces, counts = stages.paths(stages.spawn(rank + dr.opaque(mi.UInt32, next_rank)))
-        stages.splat(out)
+        bounces, counts = frozen.paths_wave(stages, rank + dr.opaque(mi.UInt32, next_rank))
         dr.eval(*stages.outputs(), bounces, counts)
         shadow, broken, spoiled, weak = _totals(counts)
         return WaveResult(lanes=lanes, camera=lanes, bounce=int(dr.sum(bounces)[0]) - lanes,

@@ -26,6 +26,9 @@ class Report:
     cold: bool = False
     interrupted: bool = False
     waves: int = 0
+    #: Whole-path waves that recorded their kernels for later waves to
+    #: replay (:mod:`timebound.frozen`) rather than replaying a recording.
+    waves_recorded: int = 0
     wave_sizes: list = field(default_factory=list)
     wave_times: list = field(default_factory=list)
     rays: dict = field(default_factory=lambda: {"camera": 0, "bounce": 0, "shadow": 0})

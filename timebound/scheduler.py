@@ -25,7 +25,7 @@ from .background import single_sample_pixels
 from .film import block_covers_film, coverage
 from .planner import Planner, costs_of, fill_kind
 from .planner import cost as planner_cost
-from . import machine, reconstruct
+from . import frozen, machine, reconstruct
 from .integrators.features import PixelStats
 from .integrators.records import Records, record_type
 from .integrators.wave import (CameraSetup, WaveSettings, run_wave, spawn_camera_records,
@@ -44,6 +44,54 @@ class WaveStages:
     def __init__(self, scene, camera, policy, block, settings, stats=None):
         self.scene, self.camera, self.policy = scene, camera, policy
         self.block, self.settings, self.stats = block, settings, stats
+        self._frozen_key = None
+
+    def frozen_key(self) -> tuple | None:
+        """What a whole-path wave's graph holds as constants, for a frozen
+        wave (:mod:`timebound.frozen`): the settings, the camera's and the
+        statistics' constants, the policy's, and the kinds of the scene's
+        objects (a graph calls each by its kind); None where the policy's
+        ``camera_sample`` is its own (its arrays are not known) or it weighs
+        its samples."""
+        camera_arrays = self.policy.camera_arrays()
+        if camera_arrays is None or self.settings.film_weights:
+            return None
+        if self._frozen_key is None:
+            scene = self.scene
+            kinds = tuple(type(obj).__name__ for obj in
+                          [*scene.shapes(), *(s.bsdf() for s in scene.shapes()),
+                           *scene.emitters()])
+            self._frozen_key = (frozen.scene_number(scene), kinds, self.settings,
+                                camera_arrays[0],
+                                self.camera.frozen_constants(),
+                                None if self.stats is None else self.stats.frozen_constants())
+        return self._frozen_key
+
+    def frozen_arrays(self) -> tuple:
+        """Every array a whole-path wave reads or writes outside the scene's
+        objects (which Dr.Jit traverses): the film's block, the camera's,
+        the policy's tables, the statistics."""
+        return (self.scene, self.block, self.camera.frozen_arrays(), self.policy.camera_arrays()[1],
+                None if self.stats is None else self.stats.frozen_arrays())
+
+    def save_outputs(self) -> tuple:
+        """A copy of what a wave writes (the film's block, the statistics),
+        to undo a wave that ran in part (a frozen wave's refused recording)."""
+        b = self.block
+        block = mi.ImageBlock(mi.TensorXf(dr.copy(b.tensor().array), b.tensor().shape),
+                              b.offset(), b.rfilter(), b.has_border(), b.normalize(),
+                              b.coalesce())
+        stats = (None if self.stats is None else
+                 (dr.copy(self.stats.primary), dr.copy(self.stats.moments)))
+        dr.eval(block.tensor(), stats)
+        return block, stats
+
+    def restore_outputs(self, saved: tuple) -> None:
+        block, stats = saved
+        self.block.clear()
+        self.block.put_block(block)
+        if stats is not None:
+            self.stats.primary, self.stats.moments = stats
 
     def outputs(self) -> tuple:
         """What the stages accumulate across waves, to evaluate each wave."""
@@ -212,6 +260,7 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
             if plan.lanes == 0:
                 break
             kind = plan.kind
+            recorded = frozen.recordings()
             t0 = time.perf_counter()
             if kind == "paths":
                 result = pool.trace_whole_paths(stages, plan.lanes, next_rank, width * height,
@@ -229,7 +278,11 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
             dr.eval(*stages.outputs())
             dr.sync_thread()
             seconds = time.perf_counter() - t0
-            if not kernels.compiled_since_last():
+            # A wave that compiled a kernel or recorded a frozen wave took
+            # longer than the next of its kind will: not a cost to learn.
+            recorded = frozen.recordings() > recorded
+            report.waves_recorded += recorded
+            if not kernels.compiled_since_last() and not recorded:
                 planner.cost(kind).update(result.lanes, seconds)
             planner.observe(result.camera + result.bounce, result.finished)
             next_rank += result.camera

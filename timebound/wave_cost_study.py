@@ -8,7 +8,8 @@ scene as the reader builds it (one shape per sphere, one classic BSDF per
 material), as ``timebound.load`` gives it (the opaque spheres of a material
 one shape, :func:`timebound.scenes.spheres.batch_spheres`; one classic BSDF
 per kind, :func:`timebound.classic.share_materials`), and with another
-scene alive beside it.
+scene alive beside it; and the waves replayed (:mod:`timebound.frozen`, the
+default) against traced anew.
 """
 
 from __future__ import annotations
@@ -24,17 +25,27 @@ from .fill_study import ROOT, SHARED
 #: How a case loads its scene: the reader's dict as it is, or timebound.load.
 LOADINGS = {"as read": "as the reader builds it", "loaded": "`timebound.load`"}
 
-#: (scene file, loading, a scene kept alive beside it, as read, or None).
-CASES = (("spd/teapot.nff", "as read", None), ("spd/teapot.nff", "loaded", None),
-         ("tachyon/sc98.dat", "as read", None), ("tachyon/sc98.dat", "loaded", None),
-         ("spd/balls.nff", "as read", None), ("spd/balls.nff", "loaded", None),
-         ("tachyon/sc98.dat", "loaded", "spd/balls.nff"))
+#: How a case's waves run: replayed (dr.freeze) or traced anew.
+WAVES = {"replayed": "replayed", "traced": "traced anew"}
+
+#: (scene file, loading, a scene kept alive beside it, as read, or None, waves).
+CASES = (("spd/teapot.nff", "as read", None, "traced"),
+         ("spd/teapot.nff", "loaded", None, "traced"),
+         ("spd/teapot.nff", "loaded", None, "replayed"),
+         ("tachyon/sc98.dat", "as read", None, "traced"),
+         ("tachyon/sc98.dat", "loaded", None, "traced"),
+         ("tachyon/sc98.dat", "loaded", None, "replayed"),
+         ("spd/balls.nff", "as read", None, "traced"),
+         ("spd/balls.nff", "loaded", None, "traced"),
+         ("spd/balls.nff", "loaded", None, "replayed"),
+         ("tachyon/sc98.dat", "loaded", "spd/balls.nff", "traced"),
+         ("tachyon/sc98.dat", "loaded", "spd/balls.nff", "replayed"))
 
 
 def cases() -> list:
     """The cases whose scene files are here (they need shared/)."""
     return [case for case in CASES
-            if all((SHARED / name).exists() for name in (case[0], case[2]) if name)]
+            if all((SHARED / name).exists() for name in case[:3:2] if name)]
 
 
 def _as_read(path):
@@ -46,7 +57,8 @@ def _as_read(path):
 def worker(args) -> None:
     """One case in its own process: the waves' median costs, as JSON."""
     import timebound
-    from timebound import bench
+    from timebound import bench, frozen
+    frozen.ENABLED = args.waves == "replayed"
     path = SHARED / args.scene
     scene = timebound.load(path) if args.loading == "loaded" else _as_read(path)
     # Held until the waves are measured: its objects are registered as long.
@@ -63,21 +75,22 @@ def study(rounds: int, reps: int, progress=print) -> str:
     from .bench import PROFILE_WAVES
     runs: dict[int, list] = {}
     for round_ in range(rounds):
-        for index, (scene, loading, alive) in enumerate(cases()):
-            progress(f"wave cost: {scene} {loading}{' beside ' + alive if alive else ''} "
-                     f"(round {round_ + 1})")
+        for index, (scene, loading, alive, waves) in enumerate(cases()):
+            progress(f"wave cost: {scene} {loading}{' beside ' + alive if alive else ''}, "
+                     f"{waves} (round {round_ + 1})")
             cmd = [sys.executable, "-m", "timebound.bench", "_wave_cost", "--scene", scene,
-                   "--loading", loading, "--alive", alive or "-"]
+                   "--loading", loading, "--alive", alive or "-", "--waves", waves]
             out = subprocess.run(cmd, check=True, capture_output=True, text=True, cwd=ROOT)
             runs.setdefault(index, []).append(json.loads(out.stdout.strip().splitlines()[-1]))
     lines = [f"A wave of the default policy (`paths`), median over the waves of a render of "
              f"waves that size, then over {rounds} rounds, each case in a process of its own: "
-             "the Python that builds the wave's graph, and the whole wave.", "",
-             "| scene | loaded | shapes | BSDF objects | "
+             "the Python that builds the wave's graph (none where it is replayed), and the "
+             "whole wave.", "",
+             "| scene | loaded | waves | shapes | BSDF objects | "
              + " | ".join(f"{lanes} lanes: Python (ms) | whole wave (ms)"
                           for lanes in PROFILE_WAVES) + " |",
-             "|---|---|---|---|" + "---|---|" * len(PROFILE_WAVES)]
-    for index, (scene, loading, alive) in enumerate(cases()):
+             "|---|---|---|---|---|" + "---|---|" * len(PROFILE_WAVES)]
+    for index, (scene, loading, alive, waves) in enumerate(cases()):
         results = runs[index]
         cells = []
         for lanes in PROFILE_WAVES:
@@ -86,6 +99,7 @@ def study(rounds: int, reps: int, progress=print) -> str:
         beside = (f", `{alive.split('/')[-1]}` as read alive beside it "
                   f"({results[0]['alive_shapes']} shapes)" if alive else "")
         lines.append(f"| `{scene.split('/')[-1]}` | {LOADINGS[loading]}{beside} | "
+                     f"{WAVES[waves]} | "
                      f"{results[0]['shapes']} | {results[0]['bsdfs']} | "
                      + " | ".join(cells) + " |")
     if not cases():
