@@ -1,6 +1,9 @@
 """Frozen whole-path waves (timebound.frozen) render what traced ones do."""
 
 import gc
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -112,3 +115,36 @@ def test_a_new_scene_never_replays_a_dead_scenes_recording(monkeypatch):
     scene = _lone_ball(0.5)
     timebound.render(scene, spp=1, reconstruct="none")
     assert len(frozen._scenes) == 1
+
+
+_ON_ANOTHER_THREAD_COUNT = """
+import sys
+sys.path.insert(0, sys.argv[1])
+import numpy as np
+import mitsuba as mi
+import timebound
+from timebound import frozen
+from conftest import mirror_glass_scene
+
+scene = mi.load_dict(mirror_glass_scene(16))
+def render(threads, seed):
+    return timebound.render(scene, spp=2, seed=seed, threads=threads, wave_size=200,
+                            reconstruct="none").image
+render(1, 0)
+replayed = render(2, 1)
+frozen.ENABLED = False
+traced = render(2, 1)
+print(float(np.abs(replayed - traced).max() / np.abs(traced).max()))
+"""
+
+
+def test_waves_recorded_on_one_thread_are_not_replayed_on_two():
+    """A recording made on one thread and replayed on two wrote out of
+    bounds (a segmentation fault, so the renders run in a process of their
+    own): the thread count is part of the key, and the image is the traced
+    one."""
+    done = subprocess.run([sys.executable, "-c", _ON_ANOTHER_THREAD_COUNT,
+                           str(Path(__file__).parent)],
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert float(done.stdout.split()[-1]) < 1e-5
