@@ -7,11 +7,12 @@ that traces a wave's graph took 3.3 ms and Dr.Jit's assembly of its kernel
 1.4 ms, on ``two-spheres.xml`` 1.0 and 0.6 ms. ``dr.freeze`` records a
 wave's kernels once and replays them on the next wave's arrays.
 
-A recording depends on two things: the wave's key
+A recording depends on three things: the wave's key
 (:meth:`timebound.scheduler.WaveStages.frozen_key`: everything the graph
 holds as a constant, such as the settings, the film's size, the kinds of the
-scene's objects) and the arrays its kernels read, every one of which is
-passed in (:meth:`~timebound.scheduler.WaveStages.frozen_arrays`). A new key
+scene's objects), Dr.Jit's thread count, and the arrays its kernels read,
+every one of which is passed in
+(:meth:`~timebound.scheduler.WaveStages.frozen_arrays`). A new key
 records anew (another film, scene, or policy); stages without a key (a
 policy's own ``camera_sample``) trace each wave as before. Dr.Jit also records
 anew when the sizes of the arrays coincide differently (a wave of exactly
@@ -114,10 +115,14 @@ def paths_wave(stages, rank: mi.UInt32) -> tuple:
     """The camera samples of these ranks traced to the end of their paths
     and splatted (``stages``: a WaveStages); returns the bounce rays and
     the counts of each lane, not yet evaluated."""
-    key = stages.frozen_key() if ENABLED else None
+    graph = stages.frozen_key() if ENABLED else None
     # (A refusal holds for every scene of the same kinds and settings.)
-    if key is None or key[1:] in refused:
+    if graph is None or graph[1:] in refused:
         return _wave(stages, rank)
+    # A recording replayed on more threads than it was made on writes out
+    # of bounds (a segmentation fault): one recording per thread count, read
+    # at every wave (the count follows the free cores between renders).
+    key = (*graph, dr.thread_count())
     dr.eval(rank)
     # Until a key has recorded once, what the wave writes is kept: a
     # recording that Dr.Jit refuses has run part of the wave by then.
@@ -135,7 +140,7 @@ def paths_wave(stages, rank: mi.UInt32) -> tuple:
         # A scene object that does not give Dr.Jit every array it holds
         # (Mitsuba's thinlens sensor: its aperture radius): the wave is
         # undone and traced, and so are the key's later waves.
-        refused[key[1:]] = str(error.__cause__ or error).splitlines()[0]
+        refused[graph[1:]] = str(error.__cause__ or error).splitlines()[0]
         stages.restore_outputs(saved)
         return _wave(stages, rank)
     finally:

@@ -50,9 +50,7 @@ class WaveStages:
         """What a whole-path wave's graph holds as constants, for a frozen
         wave (:mod:`timebound.frozen`): the settings, the camera's and the
         statistics' constants, the policy's, and the kinds of the scene's
-        objects (a graph calls each by its kind), and Dr.Jit's thread count
-        (a recording replayed on more threads than it was made on writes out
-        of bounds: a segmentation fault); None where the policy's
+        objects (a graph calls each by its kind); None where the policy's
         ``camera_sample`` is its own (its arrays are not known) or it weighs
         its samples."""
         camera_arrays = self.policy.camera_arrays()
@@ -67,8 +65,7 @@ class WaveStages:
                                 camera_arrays[0],
                                 self.camera.frozen_constants(),
                                 None if self.stats is None else self.stats.frozen_constants())
-        # (Read at every wave: a progress callback may change it.)
-        return (*self._frozen_key, dr.thread_count())
+        return self._frozen_key
 
     def frozen_arrays(self) -> tuple:
         """Every array a whole-path wave reads or writes outside the scene's
