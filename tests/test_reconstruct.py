@@ -315,31 +315,31 @@ def _models(**per_lane):
 
 def test_auto_plans_the_filter_only_with_time_for_its_samples_and_their_holes():
     """A 10 ms budget, 1000 pixels, the filter 4 ms: planned where the rest
-    traces a quarter of a pass, counting the time to fill the holes where
-    the rest would not trace a whole pass."""
+    traces half a pass, counting the time to fill the holes where the rest
+    would not trace a whole pass."""
     pixels = 1000
     fast = _models(paths=1e-6, filter=4e-6, fill=3e-6, oidn=1.0)      # a pass: 1 ms
     assert reconstruct.plan("auto", 0.01, pixels, fast)[0] == "filter"
-    # A pass: 10 ms. After the filter and a 2.5 ms fill, 0.3 of a pass.
-    slow = _models(paths=1e-5, filter=4e-6, fill=2.5e-6, oidn=1.0)
+    # A pass: 6 ms. After the filter and a 1 ms fill, 0.75 of a pass.
+    slow = _models(paths=6e-6, filter=4e-6, fill=1e-6, oidn=1.0)
     assert reconstruct.plan("auto", 0.01, pixels, slow)[0] == "filter"
-    # After the filter and a 4 ms fill, 0.15 of a pass.
-    slower_fill = _models(paths=1e-5, filter=4e-6, fill=4e-6, oidn=1.0)
+    # After the filter and a 3 ms fill, 0.42 of a pass.
+    slower_fill = _models(paths=6e-6, filter=4e-6, fill=3e-6, oidn=1.0)
     method, why, _ = reconstruct.plan("auto", 0.01, pixels, slower_fill)
-    assert method == "fill" and "would not trace 0.25 samples a pixel" in why
+    assert method == "fill" and "would not trace 0.5 samples a pixel" in why
 
 
 def test_auto_plans_the_filter_only_where_it_is_worth_the_samples_it_costs():
     """A 10 ms budget, 1000 pixels: fill's waves trace 10 samples a pixel.
-    Waves that record features at 4 times their cost leave 1.5 beside the
+    Waves that record features at 4 times their cost leave 1.4 beside the
     filter's 4 ms: a seventh of fill's samples, more error than the
-    filter's five levels remove (they leave 0.27 of fill's error at equal
-    samples at most); at 1.5 times their cost, 4 a pixel: the filter."""
+    filter's levels remove (they leave up to 0.38-0.58 of fill's error at
+    equal samples); at 1.2 times their cost, 4.6 a pixel: the filter."""
     pixels = 1000
     costly = _models(paths=1e-6, paths_features=4e-6, filter=4e-6, fill=1e-6, oidn=1.0)
     method, why, _ = reconstruct.plan("auto", 0.01, pixels, costly)
     assert method == "fill" and "more error than it removes" in why
-    cheaper = _models(paths=1e-6, paths_features=1.5e-6, filter=4e-6, fill=1e-6, oidn=1.0)
+    cheaper = _models(paths=1e-6, paths_features=1.2e-6, filter=4e-6, fill=1e-6, oidn=1.0)
     assert reconstruct.plan("auto", 0.01, pixels, cheaper)[::2] == ("filter", 5)
 
 

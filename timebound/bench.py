@@ -31,8 +31,9 @@ Studies:
   the share of the budget used.
 * ``hole-filling``: renders whose first pass a tiny budget cuts, their
   holes left black, filled by plain pull-push and by the capped one of ``fill``.
-* ``filter-levels``: films of one to three samples a pixel reconstructed
-  with ``fill`` and with the filter at every number of its levels.
+* ``filter-levels``: films of a tenth of a sample a pixel to two
+  reconstructed with ``fill`` and with the filter at every number of its
+  levels, and the largest ratio of each to ``fill`` (``FILTER_GAIN``).
 * ``adaptive``: the ``adaptive`` policy against ``weight`` at equal spp,
   complete renders: where the samples go, apart from how fast.
 * ``wave-cost``: what a wave costs on the classic scenes as the readers

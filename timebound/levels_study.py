@@ -2,10 +2,13 @@
 
 Where the whole filter does not fit the time left, the filter runs fewer
 levels (:data:`timebound.reconstruct.LEVELS`). This study measures whether
-that is worth it: films traced under budgets that leave one to three samples
-a pixel are reconstructed from the same samples with ``fill`` and with the
-filter at every number of levels, so that the timing of the renders stays
-out of the comparison.
+that is worth it, and what ``auto`` needs to know to weigh the filter
+against the samples its time would trace (``FILTER_GAIN``, from films of
+FILTER_MIN_SPP samples a pixel or more, and FILTER_MIN_SPP itself, below
+which the gain is lost): films traced under budgets that leave a tenth of a
+sample a pixel to two are reconstructed from the same samples with ``fill``
+and with the filter at every number of levels, so that the timing of the
+renders stays out of the comparison.
 """
 
 from __future__ import annotations
@@ -15,11 +18,19 @@ import numpy as np
 from .fill_study import ROOT, SHARED, warm_cell
 
 #: (scene file, its parameters, budget in seconds): the scenes of the error
-#: study at budgets that trace one to three samples a pixel on 2 cores.
+#: study at budgets that trace from a tenth of a sample a pixel to two on
+#: 2 cores (the spp column says what each traced).
 CELLS = (("scenes/cornell-box.xml", {"res": "128"}, 0.02),
+         ("scenes/cornell-box.xml", {"res": "128"}, 0.05),
+         ("scenes/two-spheres.xml", {}, 0.02),
          ("scenes/two-spheres.xml", {}, 0.05),
+         ("scenes/two-spheres.xml", {}, 0.06),
+         ("scenes/env-lit.xml", {}, 0.02),
+         ("scenes/env-lit.xml", {}, 0.03),
          ("scenes/env-lit.xml", {}, 0.05),
-         (str(SHARED / "spd" / "teapot.nff"), {}, 0.25))
+         (str(SHARED / "spd" / "teapot.nff"), {}, 0.05),
+         (str(SHARED / "spd" / "teapot.nff"), {}, 0.2),
+         (str(SHARED / "tachyon" / "sc98.dat"), {}, 0.25))
 
 
 def cells() -> list:
@@ -40,6 +51,7 @@ def study(rounds: int, reps: int, progress=print, ref_spp: int = 512) -> str:
              "| scene | budget (s) | spp | `fill` | "
              + " | ".join(f"{n} level{'s' if n > 1 else ''}" for n in levels) + " |",
              "|---|---|---|---|" + "---|" * len(levels)]
+    gains = []                          # (spp, each level's error over fill's)
     for name, params, budget in cells():
         path = ROOT / name
         progress(f"filter levels: {path.name} at {budget:g} s")
@@ -62,4 +74,21 @@ def study(rounds: int, reps: int, progress=print, ref_spp: int = 512) -> str:
         label = " ".join([f"`{path.name}`"] + [f"{k}={v}" for k, v in params.items()])
         lines.append(f"| {label} | {budget:g} | {np.median(spp):.2f} | "
                      + " | ".join(f"{np.median(errors[m]):.4g}" for m in errors) + " |")
+        gains.append((np.median(spp), [np.median(errors[n]) / np.median(errors["fill"])
+                                       for n in levels]))
+    lines += ["", _gains(gains, reconstruct.FILTER_MIN_SPP, reconstruct.FILTER_GAIN)]
     return "\n".join(lines)
+
+
+def _gains(gains: list, min_spp: float, in_use: tuple) -> str:
+    """The largest ratio of each number of levels to ``fill`` on the films
+    of ``min_spp`` samples a pixel or more, and on the sparser ones: what
+    ``FILTER_GAIN`` (``in_use``) holds, and why FILTER_MIN_SPP bounds it."""
+    def largest(cells):
+        return ", ".join(f"{max(g[n] for _, g in cells):.2f}" for n in range(len(in_use))) \
+            if cells else "no cell"
+    dense = [cell for cell in gains if cell[0] >= min_spp]
+    sparse = [cell for cell in gains if cell[0] < min_spp]
+    return (f"The largest ratio of each number of levels (1 to {len(in_use)}) to `fill`, on "
+            f"films of {min_spp:g} samples a pixel or more: {largest(dense)} (`FILTER_GAIN`: "
+            f"{', '.join(f'{g:g}' for g in in_use)}); on sparser films: {largest(sparse)}.")

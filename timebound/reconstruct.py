@@ -54,23 +54,24 @@ OIDN_SHARE = 0.3
 FILTER_SHARE = 0.5
 #: ... and OIDN only when the rest of the budget is predicted to trace this
 #: many samples a pixel (on sparser input it paints blotches), the filter
-#: only when it is predicted to trace FILTER_MIN_SPP: with a tenth of the
-#: pixels traced or more its error is at or below that of filling the holes
-#: (2-6x below from a fifth), with 4% 1.5x above it (measured on the Cornell
-#: box and two-spheres.xml); the margin covers waves that trace less than
-#: predicted.
+#: only when it is predicted to trace FILTER_MIN_SPP: on sparser films its
+#: gain is lost (five levels left up to 0.84 of fill's error from the same
+#: samples, one level 0.97, in ``timebound bench filter-levels``), and the
+#: first pass is worth more than the filter: on ``two-spheres.xml`` at
+#: 50 ms, the filter after 0.3 samples a pixel scored 0.088, the raw
+#: estimate of 1.2 samples 0.049. The margin covers waves that trace less
+#: than predicted.
 OIDN_MIN_SPP = 2
-FILTER_MIN_SPP = 0.25
+FILTER_MIN_SPP = 0.5
 #: The relMSE the filter leaves with 1 to LEVELS levels, over that of
 #: filling the holes only from the same samples: the largest ratio of each
-#: in ``timebound bench filter-levels`` (at 1.4-2.6 samples a pixel on four
-#: scenes; see LEVELS). ``auto`` plans the filter only where the samples
-#: its time leaves, divided by this, are more than fill's: the raw error
-#: falls as one over the samples, so the filter must remove more error than
-#: the samples it costs would have. (On ``two-spheres.xml`` at 20 ms, one
-#: level after a fifth of the samples scored 0.11-0.12 against 0.06-0.09
-#: of the raw estimate.)
-FILTER_GAIN = (0.59, 0.49, 0.29, 0.28, 0.27)
+#: in ``timebound bench filter-levels`` on films of FILTER_MIN_SPP samples
+#: a pixel or more (0.5-1.7 on four scenes; on ``sc98.dat`` more than two
+#: levels blur more than they remove). ``auto`` plans the filter only where
+#: the samples its time leaves, divided by this, are more than fill's: the
+#: raw error falls as one over the samples, so the filter must remove more
+#: error than the samples it costs would have.
+FILTER_GAIN = (0.58, 0.44, 0.38, 0.39, 0.43)
 #: ``auto`` skips a guided method when the raw image's estimated relMSE is
 #: below this: the noise left is smaller than the bias a filter adds.
 NOISE_FLOOR = 2e-4
@@ -146,27 +147,31 @@ def plan(requested: str, budget: float | None, pixels: int, costs) -> tuple[str,
         return "oidn", (f"OIDN's predicted {oidn_cost * 1e3:.1f} ms fit {OIDN_SHARE:.0%} of "
                         f"the budget, with time for {OIDN_MIN_SPP}+ samples a pixel"), LEVELS
     fill_samples = samples_after(0.0, waves="paths")
+
+    def refusal(levels: int, filter_cost: float, samples: int) -> str | None:
+        """Why the filter with ``levels`` levels is not planned (None: it is)."""
+        with_levels = "with one level" if levels == 1 else f"with {levels} levels"
+        if filter_cost > FILTER_SHARE * budget:
+            return f"not even the filter's {filter_cost * 1e3:.1f} ms {with_levels} fit"
+        if samples < FILTER_MIN_SPP * pixels:
+            return (f"the time left after the filter's {filter_cost * 1e3:.1f} ms "
+                    f"{with_levels} would not trace {FILTER_MIN_SPP:g} samples a pixel")
+        gain = FILTER_GAIN[levels - 1]
+        if samples <= gain * fill_samples:
+            return (f"the filter would cost more error than it removes: {with_levels} it "
+                    f"leaves time for {samples} samples, fill for {fill_samples}, and "
+                    f"{with_levels} it leaves up to {gain:g} of fill's error from the same "
+                    f"samples")
+        return None
     for levels in range(LEVELS, 0, -1):
         filter_cost = shortened_filter(costs, levels).reserve(pixels)
-        samples = samples_after(filter_cost)
-        gain = FILTER_GAIN[levels - 1]
-        if (filter_cost <= FILTER_SHARE * budget and samples >= FILTER_MIN_SPP * pixels
-                and samples > gain * fill_samples):
+        why = refusal(levels, filter_cost, samples_after(filter_cost))
+        if why is None:
             of_levels = "" if levels == LEVELS else f" with {levels} of {LEVELS} levels"
             return "filter", (f"the filter's predicted {filter_cost * 1e3:.1f} ms{of_levels} fit "
                               f"{FILTER_SHARE:.0%} of the budget; {why_not}"), levels
     # (The last level tried is the cheapest: why even that one was refused.)
-    if filter_cost > FILTER_SHARE * budget:
-        return "fill", (f"not even the filter's {filter_cost * 1e3:.1f} ms with one level fit; "
-                        f"{why_not}"), LEVELS
-    if samples < FILTER_MIN_SPP * pixels:
-        return "fill", (f"the time left after the filter's {filter_cost * 1e3:.1f} ms with one "
-                        f"level would not trace {FILTER_MIN_SPP:g} samples a pixel; {why_not}"), \
-            LEVELS
-    return "fill", (f"the filter would cost more error than it removes: with one level it "
-                    f"leaves time for {samples} samples, fill for {fill_samples}, and one level "
-                    f"leaves up to {gain:g} of fill's error from the same samples; "
-                    f"{why_not}"), LEVELS
+    return "fill", f"{why}; {why_not}", LEVELS
 
 
 def shortened_filter(costs, levels: int):
@@ -440,11 +445,11 @@ def _pack(v: mi.Vector4f, idx: mi.Int32) -> mi.Float:
 #: cost of the 5x5 B3 spline, for the same footprint with one more level).
 _TAPS = ((-1, 1 / 4), (0, 1 / 2), (1, 1 / 4))
 #: Dilations 1, 2, 4, 8, 16: a footprint of about 60 pixels. Where the time
-#: left is shorter, the filter runs fewer levels: each lowers the error
-#: (``timebound bench filter-levels``: at 1.4-2.6 samples a pixel, on the
-#: Cornell box, two-spheres.xml, env-lit.xml and teapot.nff, one level gave
-#: 0.26-0.59 times the relMSE of filling the holes only, three 0.07-0.29
-#: times, five 0.06-0.27 times).
+#: left is shorter, the filter runs fewer levels: on films of half a sample
+#: a pixel or more each of the first three lowers the error (``timebound
+#: bench filter-levels``: one level left 0.31-0.58 times the relMSE of
+#: filling the holes only, three 0.07-0.38 times), and the last two lower
+#: it further on three scenes of four.
 LEVELS = 5
 #: Edge-stopping: normal exponent, relative distance, luminance in standard
 #: deviations of the pixel's noise (SVGF's values where they exist; the
