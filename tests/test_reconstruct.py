@@ -123,6 +123,12 @@ def test_filter_fills_pixels_without_samples():
     assert np.isfinite(image).all() and (image >= 0).all()
     # Filled from traced neighbours: as bright as they are, on average.
     assert image[holes].mean() > 0.5 * image[~holes].mean()
+    # Filling them is timed apart: the model of that step learns it.
+    pixels = holes.size
+    done = reconstruct.finish("filter", "filter", "asked for", result.raw,
+                              result.coverage.astype(np.float32), result.stats, 1.0,
+                              lambda kind: cost(id(scene), kind, pixels))[1]
+    assert done.holes and "filter-holes" in done.times
 
 
 def test_auto_without_a_deadline_is_the_unbiased_estimate():
@@ -164,7 +170,10 @@ def test_the_planner_reserves_the_reconstruction():
                     reconstruction=method)
         assert p.reserve_after(pixels) == pytest.approx(
             cost("reserve-test", method, pixels).reserve(pixels))
-        assert p.reserve_after(0) > p.reserve_after(pixels)  # and the holes' fill
+        # and the holes' fill, the filter's own way where it is planned
+        holes = "filter-holes" if method == "filter" else "fill"
+        assert p.reserve_after(0) - p.reserve_after(pixels) == pytest.approx(
+            cost("reserve-test", holes, pixels).reserve(pixels))
     none = Planner("reserve-test", "deferred", 1 << 16, 1 << 16, deadline=1.0, pixels=pixels,
                    reconstruction="none")
     assert none.reserve_after(0) == 0.0
@@ -218,7 +227,8 @@ def test_a_filter_that_no_longer_fits_in_full_runs_the_levels_that_fit(monkeypat
     """Waves that overran leave less than the whole filter's time: the
     filter then runs the levels that fit (each dropped saves a level's
     time), asked for or for auto, and its time teaches the model of a level,
-    not the whole filter's."""
+    not the whole filter's. Waves that took twice their model's time leave
+    the levels that fit at twice theirs."""
     from timebound.costmodel import LinearCost
     result = timebound.render(shipped("cornell-box.xml", res=32, spp=4), spp=4,
                               reconstruct="filter")
@@ -232,10 +242,11 @@ def test_a_filter_that_no_longer_fits_in_full_runs_the_levels_that_fit(monkeypat
               "filter-level": LinearCost(fixed=0.002, per_lane=0.0, samples=3),
               "fill": LinearCost(fixed=0.0, per_lane=0.0, samples=3)}
 
-    def finish(requested, time_left):
+    def finish(requested, time_left, pace=1.0):
         levels_run.clear()
         return reconstruct.finish(requested, "filter", "planned", result.raw, weights,
-                                  result.stats, time_left, models.__getitem__)[1]
+                                  result.stats, time_left, models.__getitem__,
+                                  pace=pace)[1]
     for requested in ("filter", "auto"):
         # 3 ms short of the whole filter: two levels' time.
         done = finish(requested, 0.007)
@@ -247,6 +258,11 @@ def test_a_filter_that_no_longer_fits_in_full_runs_the_levels_that_fit(monkeypat
         assert {"filter", "filter-level"} <= set(done.times)
         done = finish(requested, 0.0005)    # not even one level fits
         assert levels_run == [] and done.method == "fill", requested
+        # 14 ms: the whole filter at its model's pace; at twice it, 3 levels.
+        finish(requested, 0.014)
+        assert levels_run == [reconstruct.LEVELS], requested
+        finish(requested, 0.014, pace=2.0)
+        assert levels_run == [3], requested
 
 
 def test_the_filter_stops_before_a_level_that_would_end_too_late():
@@ -302,9 +318,10 @@ def _models(**per_lane):
     """Cost models of the given kinds (seconds per lane, no fixed part;
     ``filter_level``: a level of the filter, free unless given;
     ``paths_features``: waves that record features, as ``paths`` unless
-    given)."""
+    given; ``filter_holes``: the holes a filter leaves filled, as ``fill``
+    unless given)."""
     from timebound.costmodel import LinearCost
-    per_lane = {"filter_level": 0.0, **per_lane}
+    per_lane = {"filter_level": 0.0, "filter_holes": per_lane.get("fill"), **per_lane}
 
     def model(kind):
         name = kind.replace("-", "_").replace("+", "_")
@@ -408,7 +425,8 @@ def test_a_wave_that_leaves_the_film_sparse_keeps_the_sparse_fills_time():
 def test_fill_times_teach_the_model_of_the_films_sparseness():
     """A fill's time goes to the sparse or the dense model by the share of
     pixels with weight; an empty film, whose fill does nothing, teaches
-    neither; a filter that filled holes does not teach the filter's."""
+    neither; a filter that filled holes does not teach the filter's, but
+    the time it took to fill them teaches the model of that step."""
     from types import SimpleNamespace
     from timebound.film import SPARSE_SHARE
     from timebound.scheduler import _learn_reconstruction
@@ -421,12 +439,14 @@ def test_fill_times_teach_the_model_of_the_films_sparseness():
             done = SimpleNamespace(times=times, cold=False, holes=share < 1.0)
             _learn_reconstruction(p, done, covered)
             return {kind: cost(key, kind, pixels).samples
-                    for kind in ("fill", "fill-sparse", "filter")}
-        assert learn(SPARSE_SHARE / 2, fill=0.001) == {"fill": 0, "fill-sparse": 1, "filter": 0}
-        assert learn(0.5, fill=0.002) == {"fill": 1, "fill-sparse": 1, "filter": 0}
-        assert learn(0.0, fill=0.0) == {"fill": 1, "fill-sparse": 1, "filter": 0}
-        assert learn(0.5, filter=0.003) == {"fill": 1, "fill-sparse": 1, "filter": 0}
-        assert learn(1.0, filter=0.003) == {"fill": 1, "fill-sparse": 1, "filter": 1}
+                    for kind in ("fill", "fill-sparse", "filter", "filter-holes")}
+        def samples(fill, sparse, filter, holes):
+            return {"fill": fill, "fill-sparse": sparse, "filter": filter, "filter-holes": holes}
+        assert learn(SPARSE_SHARE / 2, fill=0.001) == samples(0, 1, 0, 0)
+        assert learn(0.5, fill=0.002) == samples(1, 1, 0, 0)
+        assert learn(0.0, fill=0.0) == samples(1, 1, 0, 0)
+        assert learn(0.5, filter=0.003, **{"filter-holes": 0.001}) == samples(1, 1, 0, 1)
+        assert learn(1.0, filter=0.003) == samples(1, 1, 1, 1)
     finally:
         forget(key), forget(film_key(pixels))
 

@@ -124,6 +124,12 @@ def default_filter_level_cost() -> LinearCost:
     return LinearCost(fixed=1e-4, per_lane=1.4e-8)
 
 
+def default_filter_holes_cost() -> LinearCost:
+    # Per pixel: the holes a filter leaves filled (a median of the known
+    # neighbours, then pull-push), as the dense fill learnt at 320x240.
+    return LinearCost(fixed=1e-3, per_lane=1.2e-7)
+
+
 def default_oidn_cost() -> LinearCost:
     # Per pixel: OIDN's "fast" quality on 2 cores (about 45 ms at 256x256).
     return LinearCost(fixed=5e-4, per_lane=7e-7)

@@ -18,8 +18,8 @@ import math
 from dataclasses import dataclass
 
 from .costmodel import (LinearCost, default_develop_cost, default_filter_cost,
-                        default_filter_level_cost, default_oidn_cost, default_path_cost,
-                        default_sparse_fill_cost, default_wave_cost)
+                        default_filter_holes_cost, default_filter_level_cost, default_oidn_cost,
+                        default_path_cost, default_sparse_fill_cost, default_wave_cost)
 from .film import SPARSE_SHARE
 
 #: Smallest wave worth launching under a deadline.
@@ -42,12 +42,13 @@ _costs: dict[tuple, LinearCost] = {}
 
 #: Reconstruction methods whose cost depends on the film, not the scene: one
 #: model each per film size for the process (and one of a level of the
-#: filter, for a filter shortened to the time left). (Their fixed part, kernel
+#: filter, for a filter shortened to the time left, and one of filling the
+#: holes it leaves, which it does in a way of its own). (Their fixed part, kernel
 #: launches and numpy's set-up, is a large share on small films, and the model
 #: learns mostly its part per pixel: shared by every size, renders of a
 #: 512x512 film moved the prediction for a 128x128 one from 3.7 to 2.2 ms.)
 _SCENE_FREE = {"filter": default_filter_cost, "filter-level": default_filter_level_cost,
-               "oidn": default_oidn_cost}
+               "filter-holes": default_filter_holes_cost, "oidn": default_oidn_cost}
 
 
 def film_key(pixels: int) -> tuple:
@@ -136,6 +137,7 @@ class Planner:
         self.guided = [self.cost(m).less(self.cost("filter-level"), filter_levels_left_out)
                        if m == "filter" else self.cost(m) for m in methods if m in _SCENE_FREE]
         self.fills_holes = "filter" in methods
+        self.filter_holes = self.cost("filter-holes")
         self.in_place = self.cost("in_place")
         self.subset = self.cost("subset")
         self.finish = cost(scene_key, "finish-" + shadows)
@@ -146,15 +148,16 @@ class Planner:
         ``traced`` camera samples were traced: every guided method planned
         (``reconstruction``: a method or a sequence of them, tried in turn),
         and hole filling while the samples may not cover the image (one per
-        pixel) and the film was not seen covered, or the filter is planned;
-        that of a sparse film if ``sparse`` (the render's samples will reach
-        at most :meth:`sparse_samples`)."""
+        pixel) and the film was not seen covered, or the filter is planned
+        (its own way then); that of a sparse film if ``sparse`` (the
+        render's samples will reach at most :meth:`sparse_samples`)."""
         reserve = sum(model.reserve(self.pixels) for model in self.guided)
         # (The filter fills the pixels without a sample of their own, which
         # the film's filter may have covered with its neighbours' weight.)
         if (self.fill is not None and traced < self.pixels
                 and (not self.covered or self.fills_holes)):
-            fill = self.sparse_fill if sparse and not self.fills_holes else self.fill
+            fill = (self.filter_holes if self.fills_holes else
+                    self.sparse_fill if sparse else self.fill)
             reserve += fill.reserve(self.pixels)
         return reserve
 

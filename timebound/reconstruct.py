@@ -95,11 +95,12 @@ class Reconstruction:
     estimated_relmse: float | None = None
     cold: bool = False
     #: Seconds of each method that ran whole (``auto`` may run one and keep
-    #: another), and of one level of the filter (``"filter-level"``), by
-    #: the cost model each teaches.
+    #: another), of one level of the filter (``"filter-level"``) and of
+    #: filling the holes it left (``"filter-holes"``), by the cost model
+    #: each teaches.
     times: dict = field(default_factory=dict)
     #: Whether some pixel had no sample of its own: the filter's time then
-    #: includes filling those holes, a fill's cost that its model leaves out.
+    #: includes filling those holes, a cost that its model leaves out.
     holes: bool = False
 
 
@@ -126,15 +127,15 @@ def plan(requested: str, budget: float | None, pixels: int, costs) -> tuple[str,
         return "fill", "no deadline: the unbiased estimate", LEVELS
     oidn_cost = costs("oidn").reserve(pixels)
 
-    def samples_after(guided_cost, waves="paths+features"):
+    def samples_after(guided_cost, waves="paths+features", holes="fill"):
         """Camera samples the budget traces besides a guided method (whose
         waves record features): where they would not take every pixel
         once, the planner also keeps the time to fill the holes (which the
-        guided method then needs too)."""
+        filter fills its own way, ``holes``)."""
         samples = costs(waves).lanes_within(budget - guided_cost)
         if samples < pixels:
             samples = costs(waves).lanes_within(budget - guided_cost
-                                                - costs("fill").reserve(pixels))
+                                                - costs(holes).reserve(pixels))
         return samples
     if not oidn_available():
         why_not = "pyoidn is not installed"
@@ -165,7 +166,7 @@ def plan(requested: str, budget: float | None, pixels: int, costs) -> tuple[str,
         return None
     for levels in range(LEVELS, 0, -1):
         filter_cost = shortened_filter(costs, levels).reserve(pixels)
-        why = refusal(levels, filter_cost, samples_after(filter_cost))
+        why = refusal(levels, filter_cost, samples_after(filter_cost, holes="filter-holes"))
         if why is None:
             of_levels = "" if levels == LEVELS else f" with {levels} of {LEVELS} levels"
             return "filter", (f"the filter's predicted {filter_cost * 1e3:.1f} ms{of_levels} fit "
@@ -624,7 +625,7 @@ def fallbacks(requested: str, planned: str) -> tuple[str, ...]:
 
 def finish(requested: str, planned: str, reason: str, tensor: np.ndarray, weights: np.ndarray,
            stats, time_left: float, costs, kernel=None,
-           levels: int = LEVELS) -> tuple[np.ndarray, Reconstruction]:
+           levels: int = LEVELS, pace: float = 1.0) -> tuple[np.ndarray, Reconstruction]:
     """Reconstruct the developed film with the planned method, where it
     still fits the time left (the filter with its planned ``levels``, or
     fewer where only those fit; else the unbiased estimate). For ``auto``,
@@ -633,8 +634,10 @@ def finish(requested: str, planned: str, reason: str, tensor: np.ndarray, weight
     for OIDN (which needs a sample in every pixel), or the time left too
     short; and a result is refused when it moved the image by more than
     1.8 times the estimated noise (it added more bias than it removed noise).
-    Without one, the unbiased estimate (``fill``). Returns the image and
-    what was done."""
+    Without one, the unbiased estimate (``fill``). ``pace``: how many times
+    their models' time this render's waves took (at least 1): on a machine
+    whose cores are shared, the steps after them are as slow, so what still
+    fits is judged at that pace. Returns the image and what was done."""
     t0 = time.perf_counter()
     guides = Guides(tensor[..., :3], stats, kernel) if stats is not None else None
     estimate = guides.estimated_relmse() if guides is not None else None
@@ -644,7 +647,7 @@ def finish(requested: str, planned: str, reason: str, tensor: np.ndarray, weight
     times = {}
     holes = guides is not None and guides.sparse()
     # The filter fills the pixels without a sample of their own as well.
-    filter_fills = costs("fill").predict(weights.size) if holes else 0.0
+    filter_fills = costs("filter-holes").predict(weights.size) if holes else 0.0
 
     def done(method, why):
         return Reconstruction(method, why, time.perf_counter() - t0, estimate, cold, times,
@@ -660,19 +663,26 @@ def finish(requested: str, planned: str, reason: str, tensor: np.ndarray, weight
         if method == "filter" and time_left != math.inf:
             rest = (max(0.0, shortened_filter(costs, 0).predict(weights.size) - t_inputs)
                     + filter_fills)
-            stop_at = t0 + time_left - rest
+            stop_at = t0 + time_left - pace * rest
         image, change, ran = reconstruct(method, tensor, weights, guides, kernel, levels_run,
                                          times, stop_at)
         _oidn_ready_now(method)
+        seconds = time.perf_counter() - t + (t_inputs if method in GUIDED else 0.0)
         if ran in (None, LEVELS):   # (a shortened filter's time is not the whole one's)
-            times[method] = time.perf_counter() - t + (t_inputs if method in GUIDED else 0.0)
+            times[method] = seconds
+        if method == "filter" and holes and ran is not None:
+            # What filling its holes added to the filter's model of the
+            # levels run (none ran on a film without samples): the model
+            # of that step.
+            times["filter-holes"] = max(
+                0.0, seconds - shortened_filter(costs, ran).predict(weights.size))
         return image, change, ran
 
     def unbiased(why: str):
         """The unbiased estimate, its holes filled where that still fits
         (a last wave slower than planned may have taken the fill's time)."""
         covered = float((weights > 0).mean())
-        if (covered < 1.0 and costs(fill_kind(covered)).predict(weights.size)
+        if (covered < 1.0 and pace * costs(fill_kind(covered)).predict(weights.size)
                 > time_left - (time.perf_counter() - t0)):
             method, why = "none", why + "; no time left to fill the holes"
         else:
@@ -682,15 +692,15 @@ def finish(requested: str, planned: str, reason: str, tensor: np.ndarray, weight
     def levels_that_fit(method, planned_levels) -> int:
         """How much of ``method`` still fits, now that the last wave's misfit
         is known: the most levels, up to those planned, whose plain
-        prediction does (the planner reserved the cautious one; the inputs,
-        made already, are part of the model's cost); 0 where none does.
-        OIDN fits whole or not at all."""
+        prediction at the waves' pace does (the planner reserved the
+        cautious one; the inputs, made already, are part of the model's
+        cost); 0 where none does. OIDN fits whole or not at all."""
         left = time_left - (time.perf_counter() - t0) + t_inputs
         if method != "filter":
-            return LEVELS if costs(method).predict(weights.size) <= left else 0
-        left -= filter_fills
+            return LEVELS if pace * costs(method).predict(weights.size) <= left else 0
         return next((n for n in range(planned_levels, 0, -1)
-                     if shortened_filter(costs, n).predict(weights.size) <= left), 0)
+                     if pace * (shortened_filter(costs, n).predict(weights.size)
+                                + filter_fills) <= left), 0)
 
     def shortened(why, levels_run):
         if levels_run in (None, levels):

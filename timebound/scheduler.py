@@ -35,6 +35,12 @@ from .policies import plans_single_samples, resolve_policy, weighs_samples
 from .pool import Pool
 from .report import Report
 
+#: The most that the pace of a render's waves (their time over their
+#: models') stretches what reconstruction predicts: beside a second process
+#: busy on one core, a wave took 1.7 times its model and the filter's hole
+#: filling after it 1.9 times.
+MAX_PACE = 3.0
+
 
 class WaveStages:
     """The three stages of a wave for one render: birth of camera records
@@ -238,14 +244,19 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
     stages = WaveStages(scene, camera, policy, block, settings, stats)
     policy.set_budget(budget, planner.subset.per_lane)
 
+    #: Seconds this render's learnt waves took, and their models predicted.
+    waves_took = waves_predicted = 0.0
+
     def finish_image():
         """Settle, develop, reconstruct: the image the render returns now
-        (reconstruction gets the time left once the film is developed)."""
+        (reconstruction gets the time left once the film is developed, and
+        the pace of this render's waves against their models)."""
         settled, raw, weights = _settle_and_develop(scene, pool, stages)
+        pace = min(MAX_PACE, max(1.0, waves_took / waves_predicted)) if waves_predicted else 1.0
         image, done = reconstruct.finish(options.reconstruct, method, reason, raw, weights,
                                          stats if guided else None,
                                          deadline - time.perf_counter(), costs, kernel,
-                                         filter_levels)
+                                         filter_levels, pace)
         return settled, raw, weights, image, done
 
     kernels = _KernelLog()
@@ -283,6 +294,8 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
             recorded = frozen.recordings() > recorded
             report.waves_recorded += recorded
             if not kernels.compiled_since_last() and not recorded:
+                waves_took += seconds
+                waves_predicted += planner.cost(kind).predict(result.lanes)
                 planner.cost(kind).update(result.lanes, seconds)
             planner.observe(result.camera + result.bounce, result.finished)
             next_rank += result.camera
@@ -342,8 +355,9 @@ def _learn_reconstruction(planner: Planner, done, covered: np.ndarray) -> None:
     """What a render's reconstruction teaches the cost models (``covered``:
     the pixels with weight): the fill's cost only where there were holes
     and samples to fill them from, in the model of the film's sparseness;
-    the filter's only where it filled none (Reconstruction.holes); OIDN's
-    not from a first call, which creates its device."""
+    the filter's only where it filled none (Reconstruction.holes), and
+    where it did, the model of that step; OIDN's not from a first call,
+    which creates its device."""
     for ran, seconds in done.times.items():
         if ran == "fill":
             if covered.any() and not covered.all():
