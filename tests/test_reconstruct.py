@@ -332,18 +332,39 @@ def _models(**per_lane):
 
 def test_auto_plans_the_filter_only_with_time_for_its_samples_and_their_holes():
     """A 10 ms budget, 1000 pixels, the filter 4 ms: planned where the rest
-    traces half a pass, counting the time to fill the holes where the rest
-    would not trace a whole pass."""
+    traces enough of a pass, counting the time to fill the holes where the
+    rest would not trace a whole pass; never below a quarter of a pass."""
     pixels = 1000
     fast = _models(paths=1e-6, filter=4e-6, fill=3e-6, oidn=1.0)      # a pass: 1 ms
     assert reconstruct.plan("auto", 0.01, pixels, fast)[0] == "filter"
     # A pass: 6 ms. After the filter and a 1 ms fill, 0.75 of a pass.
     slow = _models(paths=6e-6, filter=4e-6, fill=1e-6, oidn=1.0)
     assert reconstruct.plan("auto", 0.01, pixels, slow)[0] == "filter"
-    # After the filter and a 3 ms fill, 0.42 of a pass.
-    slower_fill = _models(paths=6e-6, filter=4e-6, fill=3e-6, oidn=1.0)
+    # A pass: 10 ms. After the filter and a 4 ms fill, 0.15 of a pass.
+    slower_fill = _models(paths=1e-5, filter=4e-6, fill=4e-6, oidn=1.0)
     method, why, _ = reconstruct.plan("auto", 0.01, pixels, slower_fill)
-    assert method == "fill" and "would not trace 0.5 samples a pixel" in why
+    assert method == "fill" and "would not trace 0.25 samples a pixel" in why
+
+
+def test_the_filters_gain_fades_on_sparse_films():
+    """From half a sample a pixel the filter's gain is FILTER_GAIN; below,
+    it fades towards none. A 10 ms budget, 1000 pixels, the filter 4 ms, a
+    pass 10 ms: after the filter and a 0.5 ms fill of the holes, half a
+    pass, where fill's waves would trace 0.9 of one: the gain there (0.43)
+    is worth those samples; with a 3 ms fill, a quarter of a pass against
+    0.65, it is not (0.85)."""
+    full = reconstruct.FILTER_FULL_SPP
+    assert reconstruct.filter_gain(5, full) == pytest.approx(reconstruct.FILTER_GAIN[4])
+    assert reconstruct.filter_gain(5, 2 * full) == pytest.approx(reconstruct.FILTER_GAIN[4])
+    assert reconstruct.filter_gain(5, 0.0) == 1.0
+    assert (reconstruct.FILTER_GAIN[4] < reconstruct.filter_gain(5, 0.8 * full)
+            < reconstruct.filter_gain(5, 0.5 * full) < 1.0)
+    pixels = 1000
+    quick_fill = _models(paths=1e-5, filter=4e-6, fill=0.5e-6, oidn=1.0)
+    assert reconstruct.plan("auto", 0.01, pixels, quick_fill)[0] == "filter"
+    slow_fill = _models(paths=1e-5, filter=4e-6, fill=3e-6, oidn=1.0)
+    method, why, _ = reconstruct.plan("auto", 0.01, pixels, slow_fill)
+    assert method == "fill" and "more error than it removes" in why
 
 
 def test_auto_plans_the_filter_only_where_it_is_worth_the_samples_it_costs():

@@ -4,8 +4,8 @@ Where the whole filter does not fit the time left, the filter runs fewer
 levels (:data:`timebound.reconstruct.LEVELS`). This study measures whether
 that is worth it, and what ``auto`` needs to know to weigh the filter
 against the samples its time would trace (``FILTER_GAIN``, from films of
-FILTER_MIN_SPP samples a pixel or more, and FILTER_MIN_SPP itself, below
-which the gain is lost): films traced under budgets that leave a tenth of a
+FILTER_FULL_SPP samples a pixel or more, and how the gain fades on sparser
+ones, ``filter_gain``): films traced under budgets that leave a tenth of a
 sample a pixel to two are reconstructed from the same samples with ``fill``
 and with the filter at every number of levels, so that the timing of the
 renders stays out of the comparison.
@@ -76,19 +76,25 @@ def study(rounds: int, reps: int, progress=print, ref_spp: int = 512) -> str:
                      + " | ".join(f"{np.median(errors[m]):.4g}" for m in errors) + " |")
         gains.append((np.median(spp), [np.median(errors[n]) / np.median(errors["fill"])
                                        for n in levels]))
-    lines += ["", _gains(gains, reconstruct.FILTER_MIN_SPP, reconstruct.FILTER_GAIN)]
+    lines += ["", _gains(gains)]
     return "\n".join(lines)
 
 
-def _gains(gains: list, min_spp: float, in_use: tuple) -> str:
+def _gains(gains: list) -> str:
     """The largest ratio of each number of levels to ``fill`` on the films
-    of ``min_spp`` samples a pixel or more, and on the sparser ones: what
-    ``FILTER_GAIN`` (``in_use``) holds, and why FILTER_MIN_SPP bounds it."""
-    def largest(cells):
-        return ", ".join(f"{max(g[n] for _, g in cells):.2f}" for n in range(len(in_use))) \
-            if cells else "no cell"
-    dense = [cell for cell in gains if cell[0] >= min_spp]
-    sparse = [cell for cell in gains if cell[0] < min_spp]
+    of FILTER_FULL_SPP samples a pixel or more (what ``FILTER_GAIN``
+    holds), and on the sparser ones the largest excess of a ratio over
+    :func:`~timebound.reconstruct.filter_gain` (at most 0: the envelope
+    holds)."""
+    from timebound import reconstruct
+    full, in_use = reconstruct.FILTER_FULL_SPP, reconstruct.FILTER_GAIN
+    dense = [g for spp, g in gains if spp >= full]
+    largest = (", ".join(f"{max(g[n] for g in dense):.2f}" for n in range(len(in_use)))
+               if dense else "no cell")
+    excess = [g[n] - reconstruct.filter_gain(n + 1, spp)
+              for spp, g in gains if spp < full for n in range(len(in_use))]
     return (f"The largest ratio of each number of levels (1 to {len(in_use)}) to `fill`, on "
-            f"films of {min_spp:g} samples a pixel or more: {largest(dense)} (`FILTER_GAIN`: "
-            f"{', '.join(f'{g:g}' for g in in_use)}); on sparser films: {largest(sparse)}.")
+            f"films of {full:g} samples a pixel or more: {largest} (`FILTER_GAIN`: "
+            f"{', '.join(f'{g:g}' for g in in_use)}). On sparser films, a ratio less the "
+            f"gain `filter_gain` expects at that spp: at most "
+            + (f"{max(excess):+.3f}" if excess else "no cell") + ".")

@@ -54,24 +54,27 @@ OIDN_SHARE = 0.3
 FILTER_SHARE = 0.5
 #: ... and OIDN only when the rest of the budget is predicted to trace this
 #: many samples a pixel (on sparser input it paints blotches), the filter
-#: only when it is predicted to trace FILTER_MIN_SPP: on sparser films its
-#: gain is lost (five levels left up to 0.84 of fill's error from the same
-#: samples, one level 0.97, in ``timebound bench filter-levels``), and the
-#: first pass is worth more than the filter: on ``two-spheres.xml`` at
-#: 50 ms, the filter after 0.3 samples a pixel scored 0.088, the raw
-#: estimate of 1.2 samples 0.049. The margin covers waves that trace less
+#: only when it is predicted to trace FILTER_MIN_SPP (on sparser films its
+#: gain is lost: see filter_gain); the margin covers waves that trace less
 #: than predicted.
 OIDN_MIN_SPP = 2
-FILTER_MIN_SPP = 0.5
+FILTER_MIN_SPP = 0.25
 #: The relMSE the filter leaves with 1 to LEVELS levels, over that of
 #: filling the holes only from the same samples: the largest ratio of each
-#: in ``timebound bench filter-levels`` on films of FILTER_MIN_SPP samples
+#: in ``timebound bench filter-levels`` on films of FILTER_FULL_SPP samples
 #: a pixel or more (0.5-1.7 on four scenes; on ``sc98.dat`` more than two
 #: levels blur more than they remove). ``auto`` plans the filter only where
-#: the samples its time leaves, divided by this, are more than fill's: the
-#: raw error falls as one over the samples, so the filter must remove more
-#: error than the samples it costs would have.
+#: the samples its time leaves, divided by its gain (:func:`filter_gain`),
+#: are more than fill's: the raw error falls as one over the samples, so
+#: the filter must remove more error than the samples it costs would have.
 FILTER_GAIN = (0.58, 0.44, 0.38, 0.39, 0.43)
+#: Below this many samples a pixel the filter's gain fades (most pixels
+#: are holes, which it fills and does not filter): on the films of
+#: filter-levels from 0.07 to 0.46 samples a pixel, five levels left 0.15
+#: to 0.84 of fill's error. On ``two-spheres.xml`` at 50 ms, the filter
+#: after 0.3 samples a pixel scored 0.088, the raw estimate of 1.2 samples
+#: 0.049.
+FILTER_FULL_SPP = 0.5
 #: ``auto`` skips a guided method when the raw image's estimated relMSE is
 #: below this: the noise left is smaller than the bias a filter adds.
 NOISE_FLOOR = 2e-4
@@ -157,12 +160,12 @@ def plan(requested: str, budget: float | None, pixels: int, costs) -> tuple[str,
         if samples < FILTER_MIN_SPP * pixels:
             return (f"the time left after the filter's {filter_cost * 1e3:.1f} ms "
                     f"{with_levels} would not trace {FILTER_MIN_SPP:g} samples a pixel")
-        gain = FILTER_GAIN[levels - 1]
+        gain = filter_gain(levels, samples / pixels)
         if samples <= gain * fill_samples:
             return (f"the filter would cost more error than it removes: {with_levels} it "
                     f"leaves time for {samples} samples, fill for {fill_samples}, and "
-                    f"{with_levels} it leaves up to {gain:g} of fill's error from the same "
-                    f"samples")
+                    f"{with_levels} it leaves up to {gain:.2f} of fill's error from the "
+                    f"same samples")
         return None
     for levels in range(LEVELS, 0, -1):
         filter_cost = shortened_filter(costs, levels).reserve(pixels)
@@ -173,6 +176,17 @@ def plan(requested: str, budget: float | None, pixels: int, costs) -> tuple[str,
                               f"{FILTER_SHARE:.0%} of the budget; {why_not}"), levels
     # (The last level tried is the cheapest: why even that one was refused.)
     return "fill", f"{why}; {why_not}", LEVELS
+
+
+def filter_gain(levels: int, spp: float) -> float:
+    """The largest share of fill's error that the filter with ``levels``
+    levels is expected to leave on a film of ``spp`` camera samples a
+    pixel: FILTER_GAIN from FILTER_FULL_SPP; below, nearer 1 as the film
+    thins out, with the square of the share of FILTER_FULL_SPP traced (an
+    envelope over every sparser film of filter-levels, which that study
+    checks)."""
+    share = min(1.0, spp / FILTER_FULL_SPP)
+    return 1.0 - (1.0 - FILTER_GAIN[levels - 1]) * share ** 2
 
 
 def shortened_filter(costs, levels: int):
@@ -680,9 +694,12 @@ def finish(requested: str, planned: str, reason: str, tensor: np.ndarray, weight
 
     def unbiased(why: str):
         """The unbiased estimate, its holes filled where that still fits
-        (a last wave slower than planned may have taken the fill's time)."""
+        (a last wave slower than planned may have taken the fill's time), at
+        the fill's own pace: holes left black cost far more error than a
+        guided method given up (at 20 ms on ``teapot.nff``, 0.40 against
+        0.12 filled), and a fill's misfit a few milliseconds."""
         covered = float((weights > 0).mean())
-        if (covered < 1.0 and pace * costs(fill_kind(covered)).predict(weights.size)
+        if (covered < 1.0 and costs(fill_kind(covered)).predict(weights.size)
                 > time_left - (time.perf_counter() - t0)):
             method, why = "none", why + "; no time left to fill the holes"
         else:
