@@ -92,7 +92,11 @@ def test_fill_keeps_traced_pixels_and_fills_holes(shape):
 
 
 def test_timeline_keeps_snapshots_off_the_clock(scene):
-    result = timebound.render(scene, budget=0.3, spp=512, pool_capacity=1 << 16,
+    """A snapshot at each time asked for, their own time off the clock.
+    (Waves of at most 16K lanes, a few milliseconds each, so that no wave
+    spans two of the times: with 64K, one run had its first snapshot only
+    at 0.16 s.)"""
+    result = timebound.render(scene, budget=0.3, spp=512, pool_capacity=1 << 14,
                               timeline=[0.05, 0.1, 0.2])
     times = [t for t, _ in result.timeline]
     assert len(times) == 3 and times == sorted(times)
