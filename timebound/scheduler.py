@@ -294,9 +294,10 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
             recorded = frozen.recordings() > recorded
             report.waves_recorded += recorded
             if not kernels.compiled_since_last() and not recorded:
+                model = planner.cost(kind)
                 waves_took += seconds
-                waves_predicted += planner.cost(kind).predict(result.lanes)
-                planner.cost(kind).update(result.lanes, seconds)
+                waves_predicted += model.predict(result.lanes)
+                model.update(result.lanes, seconds)
             planner.observe(result.camera + result.bounce, result.finished)
             next_rank += result.camera
             _record_wave(report, result, seconds)
