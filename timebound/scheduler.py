@@ -293,16 +293,13 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
             # longer than the next of its kind will: not a cost to learn.
             recorded = frozen.recordings() > recorded
             report.waves_recorded += recorded
-            if not kernels.compiled_since_last() and not recorded:
-                model = planner.cost(kind)
-                waves_took += seconds
-                waves_predicted += model.predict(result.lanes)
-                model.update(result.lanes, seconds)
+            learnt = not kernels.compiled_since_last() and not recorded
             planner.observe(result.camera + result.bounce, result.finished)
             next_rank += result.camera
             _record_wave(report, result, seconds)
             if planner.has_deadline and not planner.covered and next_rank < width * height:
                 planner.covered = block_covers_film(block, width, height)
+            paused = 0.0
             if pending_snapshots and time.perf_counter() - start >= pending_snapshots[0]:
                 t_snap = time.perf_counter()
                 at = t_snap - start
@@ -316,6 +313,15 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
             if progress is not None:
                 progress(next_rank / total if deadline == math.inf
                          else min(1.0, (time.perf_counter() - start) / budget))
+            if learnt:
+                # The model learns the whole step, its bookkeeping after the
+                # wave included (0.5-0.7 ms a wave on env-lit.xml), snapshots
+                # excluded: it is the time the next plan must leave for.
+                step = time.perf_counter() - t0 - paused
+                model = planner.cost(kind)
+                waves_took += step
+                waves_predicted += model.predict(result.lanes)
+                model.update(result.lanes, step)
         report.interrupted = interrupt.requested
 
         # Finish: settle deferred shadows still pending, then develop. Its
