@@ -212,15 +212,59 @@ def test_each_film_size_has_its_own_reconstruction_cost_model():
 
 def test_warm_up_measures_the_guided_methods_at_the_films_size():
     """auto plans from the filter's and OIDN's models of this film's size:
-    warm-up measures both there, whichever auto then picks."""
+    warm-up measures both there, whichever auto then picks, and what the
+    filter gains on the scene."""
+    from timebound import gain
     scene = plane_scene(res=24)                    # (a size no other test renders)
     try:
         timebound.warmup(scene)
         methods = ("filter", "oidn") if reconstruct.oidn_available() else ("filter",)
         for method in methods + ("filter-level",):
             assert cost(id(scene), method, 24 * 24).samples >= 1, method
+        measured = gain.measured(id(scene))
+        assert len(measured) == reconstruct.LEVELS and all(g >= 0 for g in measured)
     finally:
         forget(id(scene))
+        gain.forget(id(scene))
+
+
+def test_the_filters_gain_is_measured_from_three_films():
+    """On the Cornell box at one sample a pixel, the filter removes most of
+    the noise, more with each level (against the 128x128 reference, five
+    levels keep 0.10 of it, one 0.51)."""
+    from timebound import gain
+    scene = shipped("cornell-box.xml", res=48, spp=4)
+    films = [timebound.render(scene, spp=1, seed=seed, reconstruct="filter")
+             for seed in (1, 2, 3)]
+    kernel = reconstruct.film_kernel(scene.sensors()[0].film().rfilter())
+    try:
+        measured = gain.calibrate("three films", films, kernel)
+        assert measured[-1] < measured[0] < 1.0 and measured[-1] < 0.5
+        assert gain.measured("three films") == measured
+    finally:
+        gain.forget("three films")
+
+
+def test_the_noise2noise_gain_is_the_share_of_the_error_a_reconstruction_keeps():
+    """Films x, y of an image t with independent Gaussian noise; a
+    reconstruction of x keeping half its noise (a quarter of its variance)
+    and adding a bias b: it keeps 0.25 + b^2 / sigma^2 of x's error. Bound:
+    five standard errors of the estimate (the squares of Gaussians have
+    twice their mean squared as variance)."""
+    from timebound import gain
+    rng = np.random.default_rng(7)
+    shape = (200, 200, 3)
+    t = rng.uniform(0.2, 1.0, shape)
+    sigma, bias = 0.1, 0.05
+    n1, n2 = rng.standard_normal(shape), rng.standard_normal(shape)
+    x, y = t + sigma * n1, t + sigma * n2
+    f = t + 0.5 * sigma * n1 + bias
+    expected = 0.25 + bias ** 2 / sigma ** 2
+    estimate = gain.noise2noise_gain(f, x, y, t)
+    bound = 5 * 2 * (1 + expected) * np.sqrt(2 / t.size)
+    assert abs(estimate - expected) < bound
+    assert gain.noise2noise_gain(x, x, y, t) == pytest.approx(1.0, abs=bound)
+    assert gain.noise2noise_gain(t, t, t, t) == 1.0          # no noise: nothing to gain
 
 
 def test_a_filter_that_no_longer_fits_in_full_runs_the_levels_that_fit(monkeypatch):
@@ -379,6 +423,11 @@ def test_auto_plans_the_filter_only_where_it_is_worth_the_samples_it_costs():
     assert method == "fill" and "more error than it removes" in why
     cheaper = _models(paths=1e-6, paths_features=1.2e-6, filter=4e-6, fill=1e-6, oidn=1.0)
     assert reconstruct.plan("auto", 0.01, pixels, cheaper)[::2] == ("filter", 5)
+    # On a scene where the filter was measured to keep a twentieth of the
+    # error (GAIN_MARGIN times: 0.075), a seventh of fill's samples is worth it.
+    method, why, _ = reconstruct.plan("auto", 0.01, pixels, costly, (0.05,) * 5)
+    assert method == "filter" and "measured on this scene" in why
+    assert reconstruct.plan("auto", 0.01, pixels, costly, (0.2,) * 5)[0] == "fill"
 
 
 def test_auto_plans_the_most_levels_of_the_filter_that_fit():

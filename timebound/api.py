@@ -14,7 +14,7 @@ import numpy as np
 
 from . import classic
 from .options import RenderOptions
-from . import planner, reconstruct
+from . import gain, planner, reconstruct
 from .film import warm_up as film_warm_up
 from .report import Report
 from .scheduler import render_scene
@@ -206,6 +206,11 @@ def warmup(scene, **options) -> Report:
             if method == "filter" or reconstruct.oidn_available():
                 render(scene, spp=spp, **{**options, "reconstruct": method})
                 render(scene, spp=2, **{**options, "reconstruct": method})
+        # What the filter gains on this scene, which auto weighs it by.
+        films = [render(scene, spp=gain.CALIBRATION_SPP,
+                        **{**options, "reconstruct": "filter", "seed": 1 + seed})
+                 for seed in range(gain.CALIBRATION_FILMS)]
+        gain.calibrate(id(scene), films, reconstruct.film_kernel(film.rfilter()))
     if options.get("reconstruct", "auto") in ("auto", "filter"):
         reconstruct.compile_hole_filling()
     if options.get("reconstruct", "auto") != "none":

@@ -75,6 +75,16 @@ FILTER_GAIN = (0.58, 0.44, 0.38, 0.39, 0.43)
 #: after 0.3 samples a pixel scored 0.088, the raw estimate of 1.2 samples
 #: 0.049.
 FILTER_FULL_SPP = 0.5
+#: Where the gain was measured on the scene (:mod:`timebound.gain`, at
+#: warm-up, on films of one sample a pixel), ``auto`` expects this many
+#: times it from FILTER_FULL_SPP, and never below GAIN_FLOOR: films of half
+#: a sample to one hold holes, which the filter fills and does not filter
+#: (``teapot.nff`` at 0.58 samples a pixel: 0.14 of fill's error, 0.066 at
+#: one, for five levels). Measured at one sample a pixel on four scenes
+#: the gain was within 15% of the one against the reference; on
+#: ``sc98.dat`` it was 0.24 where the reference says 0.37.
+GAIN_MARGIN = 1.5
+GAIN_FLOOR = 0.03
 #: ``auto`` skips a guided method when the raw image's estimated relMSE is
 #: below this: the noise left is smaller than the bias a filter adds.
 NOISE_FLOOR = 2e-4
@@ -115,12 +125,15 @@ def oidn_available() -> bool:
     return True
 
 
-def plan(requested: str, budget: float | None, pixels: int, costs) -> tuple[str, str, int]:
+def plan(requested: str, budget: float | None, pixels: int, costs,
+         measured_gain: tuple | None = None) -> tuple[str, str, int]:
     """The method a render prepares for, why, and the filter's levels.
     ``costs(kind)`` gives the cost model of a method (seconds against
-    pixels) or of a wave of whole paths (seconds against camera samples).
-    Where the whole filter does not fit, ``auto`` plans the most levels of
-    it that do (each lowers the error: see LEVELS)."""
+    pixels) or of a wave of whole paths (seconds against camera samples);
+    ``measured_gain``: the filter's gain measured on the scene, per number
+    of levels (:func:`timebound.gain.measured`). Where the whole filter does
+    not fit, ``auto`` plans the most levels of it that do (each lowers the
+    error: see LEVELS)."""
     if requested != "auto":
         if requested == "oidn" and not oidn_available():
             raise ValueError("reconstruct: 'oidn' needs the pyoidn package "
@@ -151,6 +164,7 @@ def plan(requested: str, budget: float | None, pixels: int, costs) -> tuple[str,
         return "oidn", (f"OIDN's predicted {oidn_cost * 1e3:.1f} ms fit {OIDN_SHARE:.0%} of "
                         f"the budget, with time for {OIDN_MIN_SPP}+ samples a pixel"), LEVELS
     fill_samples = samples_after(0.0, waves="paths")
+    measured_on = " (as measured on this scene)" if measured_gain else ""
 
     def refusal(levels: int, filter_cost: float, samples: int) -> str | None:
         """Why the filter with ``levels`` levels is not planned (None: it is)."""
@@ -160,12 +174,12 @@ def plan(requested: str, budget: float | None, pixels: int, costs) -> tuple[str,
         if samples < FILTER_MIN_SPP * pixels:
             return (f"the time left after the filter's {filter_cost * 1e3:.1f} ms "
                     f"{with_levels} would not trace {FILTER_MIN_SPP:g} samples a pixel")
-        gain = filter_gain(levels, samples / pixels)
+        gain = filter_gain(levels, samples / pixels, measured_gain)
         if samples <= gain * fill_samples:
             return (f"the filter would cost more error than it removes: {with_levels} it "
                     f"leaves time for {samples} samples, fill for {fill_samples}, and "
                     f"{with_levels} it leaves up to {gain:.2f} of fill's error from the "
-                    f"same samples")
+                    f"same samples{measured_on}")
         return None
     for levels in range(LEVELS, 0, -1):
         filter_cost = shortened_filter(costs, levels).reserve(pixels)
@@ -173,20 +187,25 @@ def plan(requested: str, budget: float | None, pixels: int, costs) -> tuple[str,
         if why is None:
             of_levels = "" if levels == LEVELS else f" with {levels} of {LEVELS} levels"
             return "filter", (f"the filter's predicted {filter_cost * 1e3:.1f} ms{of_levels} fit "
-                              f"{FILTER_SHARE:.0%} of the budget; {why_not}"), levels
+                              f"{FILTER_SHARE:.0%} of the budget, for up to "
+                              f"{filter_gain(levels, 1.0, measured_gain):.2f} of fill's error"
+                              f"{measured_on}; {why_not}"), levels
     # (The last level tried is the cheapest: why even that one was refused.)
     return "fill", f"{why}; {why_not}", LEVELS
 
 
-def filter_gain(levels: int, spp: float) -> float:
+def filter_gain(levels: int, spp: float, measured: tuple | None = None) -> float:
     """The largest share of fill's error that the filter with ``levels``
     levels is expected to leave on a film of ``spp`` camera samples a
-    pixel: FILTER_GAIN from FILTER_FULL_SPP; below, nearer 1 as the film
-    thins out, with the square of the share of FILTER_FULL_SPP traced (an
-    envelope over every sparser film of filter-levels, which that study
-    checks)."""
+    pixel: from FILTER_FULL_SPP, GAIN_MARGIN times the gain ``measured`` on
+    the scene (:mod:`timebound.gain`), else FILTER_GAIN; below, nearer 1 as
+    the film thins out, with the square of the share of FILTER_FULL_SPP
+    traced (an envelope over every sparser film of filter-levels, which
+    that study checks)."""
+    full = (FILTER_GAIN[levels - 1] if not measured else
+            min(1.0, max(GAIN_FLOOR, GAIN_MARGIN * measured[levels - 1])))
     share = min(1.0, spp / FILTER_FULL_SPP)
-    return 1.0 - (1.0 - FILTER_GAIN[levels - 1]) * share ** 2
+    return 1.0 - (1.0 - full) * share ** 2
 
 
 def shortened_filter(costs, levels: int):

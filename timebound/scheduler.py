@@ -25,7 +25,7 @@ from .background import single_sample_pixels
 from .film import block_covers_film, coverage
 from .planner import Planner, costs_of, fill_kind
 from .planner import cost as planner_cost
-from . import frozen, machine, reconstruct
+from . import frozen, gain, machine, reconstruct
 from .integrators.features import PixelStats
 from .integrators.records import Records, record_type
 from .integrators.wave import (CameraSetup, WaveSettings, run_wave, spawn_camera_records,
@@ -224,7 +224,7 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
     def costs(kind):
         return planner_cost(id(scene), kind, width * height)
     method, reason, filter_levels = reconstruct.plan(options.reconstruct, budget, width * height,
-                                                     costs)
+                                                     costs, gain.measured(id(scene)))
     kernel = reconstruct.film_kernel(film.rfilter())
     guided = method in reconstruct.GUIDED
     needs_stats = getattr(policy, "needs_stats", False)
