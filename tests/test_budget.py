@@ -108,6 +108,21 @@ def test_timeline_keeps_snapshots_off_the_clock(scene):
         timebound.render(scene, budget=0.1, timeline=[-1])
 
 
+def test_an_overrun_of_long_waves_leaves_short_ones_their_room():
+    """A spread of 10 ms (learnt on waves of 100 ms) would leave a 20 ms
+    budget no wave at twice its value; the margin of a wave is at most the
+    largest overrun a measurement teaches, OUTLIER times its prediction,
+    and the lanes that fit are those whose cautious prediction fits."""
+    from timebound.costmodel import OUTLIER, LinearCost
+    model = LinearCost(fixed=1e-3, per_lane=1e-6, spread=0.010, samples=10)
+    lanes = model.lanes_within(0.020)
+    assert lanes == int((0.020 / (0.05 + OUTLIER) - 1e-3) / 1e-6)
+    assert model.upper(lanes) <= 0.020 < model.upper(lanes + 100)
+    big = model.lanes_within(0.5)            # long waves keep twice the spread
+    assert big == int(((0.5 - 0.020) / 1.05 - 1e-3) / 1e-6)
+    assert model.upper(big) == pytest.approx(model.predict(big) * 1.05 + 0.020)
+
+
 def test_one_slow_wave_does_not_set_the_cost_model_but_a_lasting_slowdown_does():
     from timebound.costmodel import OUTLIER, LinearCost
     model = LinearCost(fixed=1e-4, per_lane=1e-6)

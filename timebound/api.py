@@ -226,6 +226,18 @@ def warmup(scene, **options) -> Report:
         # holes are filled the cheaper way, with a model of its own.
         for budget in (0.05, 0.02):
             render(scene, spp=spp, budget=budget, **{**options, "reconstruct": "fill"})
+    if options.get("reconstruct", "auto") in ("auto", "filter"):
+        # A filter on a first pass cut short also fills the holes it leaves,
+        # a step with a model of its own (per film size) that films with
+        # every pixel sampled do not teach: its prior, taken in full, made
+        # the first such filter on two-spheres.xml end 12 ms late. A budget
+        # of half a pass beside the filter's reserved time teaches it.
+        shadows = options.get("shadows", RenderOptions().shadows)
+        half_pass = planner.cost(id(scene), "paths+features", pixels).upper(pixels // 2)
+        reserved = sum(planner.cost(id(scene), kind, pixels).reserve(pixels)
+                       for kind in ("filter", "filter-holes", "finish-" + shadows))
+        render(scene, spp=spp, budget=half_pass + reserved,
+               **{**options, "reconstruct": "filter"})
     render(scene, spp=spp, budget=0.3, **options)
     render(scene, spp=spp, budget=0.1, **options)
     return render(scene, spp=spp, budget=0.05, **options).report

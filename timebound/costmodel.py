@@ -38,8 +38,13 @@ class LinearCost:
         return self.fixed + self.per_lane * lanes
 
     def upper(self, lanes: int) -> float:
-        """A cautious prediction: the model plus twice its recent overrun."""
-        return self.predict(lanes) * 1.05 + 2.0 * self.spread
+        """A cautious prediction: the model plus twice its recent overrun,
+        at most the largest overrun a measurement teaches (OUTLIER times
+        the prediction): an overrun of the long waves of a 0.3 s render
+        (tens of milliseconds) is not one of a 20 ms render's short waves,
+        and in full it left those none that fit."""
+        predicted = self.predict(lanes)
+        return predicted * 1.05 + min(2.0 * self.spread, (OUTLIER - 1.0) * predicted)
 
     def reserve(self, lanes: int) -> float:
         """The time to keep for a step that runs once at the end of a render
@@ -50,8 +55,10 @@ class LinearCost:
         return max(self.upper(lanes), self.predict(lanes) * 1.05 + self.peak)
 
     def lanes_within(self, seconds: float) -> int:
-        """The most lanes whose cautious prediction fits in ``seconds``."""
-        room = (seconds - 2.0 * self.spread) / 1.05 - self.fixed
+        """The most lanes whose cautious prediction (:meth:`upper`) fits in
+        ``seconds``: with twice the overrun, or with the largest one a
+        measurement teaches, whichever allows more."""
+        room = max((seconds - 2.0 * self.spread) / 1.05, seconds / (0.05 + OUTLIER)) - self.fixed
         lanes = room / max(self.per_lane, 1e-12)
         return 1 << 62 if math.isinf(lanes) else max(0, int(lanes))
 

@@ -40,7 +40,7 @@ def cells() -> list:
 
 def study(rounds: int, reps: int, progress=print, ref_spp: int = 512) -> str:
     import timebound
-    from timebound import metrics, reconstruct
+    from timebound import gain, metrics, reconstruct
 
     seeds = max(3, rounds * reps)
     levels = range(1, reconstruct.LEVELS + 1)
@@ -49,14 +49,20 @@ def study(rounds: int, reps: int, progress=print, ref_spp: int = 512) -> str:
              f"filter at 1 to {reconstruct.LEVELS} levels. Median relMSE against Mitsuba "
              f"`path` at {ref_spp} spp; spp: the camera samples traced a pixel.", "",
              "| scene | budget (s) | spp | `fill` | "
-             + " | ".join(f"{n} level{'s' if n > 1 else ''}" for n in levels) + " |",
-             "|---|---|---|---|" + "---|" * len(levels)]
-    gains = []                          # (spp, each level's error over fill's)
+             + " | ".join(f"{n} level{'s' if n > 1 else ''}" for n in levels)
+             + " | measured on the scene, 1 and 5 levels |",
+             "|---|---|---|---|" + "---|" * len(levels) + "---|"]
+    gains = []              # (spp, each level's error over fill's, the scene's measured gain)
     for name, params, budget in cells():
         path = ROOT / name
         progress(f"filter levels: {path.name} at {budget:g} s")
         scene, ref = warm_cell(path, params, ref_spp, "filter")
         kernel = reconstruct.film_kernel(scene.sensors()[0].film().rfilter())
+        # (as timebound.warmup measures it for auto)
+        measured = gain.calibrate(id(scene), [
+            timebound.render(scene, spp=gain.CALIBRATION_SPP, seed=1 + seed,
+                             reconstruct="filter") for seed in range(gain.CALIBRATION_FILMS)],
+            kernel)
         errors = {method: [] for method in ["fill", *levels]}
         spp = []
         for seed in range(seeds):
@@ -73,9 +79,11 @@ def study(rounds: int, reps: int, progress=print, ref_spp: int = 512) -> str:
                 errors[method].append(metrics.relmse(image[..., :3], ref))
         label = " ".join([f"`{path.name}`"] + [f"{k}={v}" for k, v in params.items()])
         lines.append(f"| {label} | {budget:g} | {np.median(spp):.2f} | "
-                     + " | ".join(f"{np.median(errors[m]):.4g}" for m in errors) + " |")
+                     + " | ".join(f"{np.median(errors[m]):.4g}" for m in errors)
+                     + f" | {measured[0]:.3f}, {measured[-1]:.3f} |")
         gains.append((np.median(spp), [np.median(errors[n]) / np.median(errors["fill"])
-                                       for n in levels]))
+                                       for n in levels], measured))
+        gain.forget(id(scene))
     lines += ["", _gains(gains)]
     return "\n".join(lines)
 
@@ -85,16 +93,24 @@ def _gains(gains: list) -> str:
     of FILTER_FULL_SPP samples a pixel or more (what ``FILTER_GAIN``
     holds), and on the sparser ones the largest excess of a ratio over
     :func:`~timebound.reconstruct.filter_gain` (at most 0: the envelope
-    holds)."""
+    holds); then the largest excess over what ``auto`` expects from the
+    gain measured on the scene, on every film."""
     from timebound import reconstruct
     full, in_use = reconstruct.FILTER_FULL_SPP, reconstruct.FILTER_GAIN
-    dense = [g for spp, g in gains if spp >= full]
+    dense = [g for spp, g, _ in gains if spp >= full]
     largest = (", ".join(f"{max(g[n] for g in dense):.2f}" for n in range(len(in_use)))
                if dense else "no cell")
     excess = [g[n] - reconstruct.filter_gain(n + 1, spp)
-              for spp, g in gains if spp < full for n in range(len(in_use))]
+              for spp, g, _ in gains if spp < full for n in range(len(in_use))]
+    scene_excess = [(g[n] - reconstruct.filter_gain(n + 1, spp, measured), n + 1, spp)
+                    for spp, g, measured in gains for n in range(len(in_use))]
+    worst = max(scene_excess, default=None)
     return (f"The largest ratio of each number of levels (1 to {len(in_use)}) to `fill`, on "
             f"films of {full:g} samples a pixel or more: {largest} (`FILTER_GAIN`: "
             f"{', '.join(f'{g:g}' for g in in_use)}). On sparser films, a ratio less the "
             f"gain `filter_gain` expects at that spp: at most "
-            + (f"{max(excess):+.3f}" if excess else "no cell") + ".")
+            + (f"{max(excess):+.3f}" if excess else "no cell") + ". A ratio less the gain "
+            f"`auto` expects from the one measured on the scene (times {reconstruct.GAIN_MARGIN:g},"
+            f" fading below {full:g} spp), on every film: at most "
+            + (f"{worst[0]:+.3f} ({worst[1]} levels at {worst[2]:.2f} spp)" if worst
+               else "no cell") + ".")
