@@ -181,8 +181,10 @@ def render(scene, budget: float | None = None, spp: int | None = None, seed: int
 def warmup(scene, **options) -> Report:
     """Compile the kernels a render of ``scene`` with these options will use,
     fault in the pool's memory and calibrate the cost model, so that the next
-    render is warm. Takes a few renders' time: 1-2.5 s for the 128x128
-    Cornell box and ``two-spheres.xml`` on 2 cores, kernels cached."""
+    render is warm; for ``auto`` also measure what the filter gains on the
+    scene (:mod:`timebound.gain`). Takes a few renders' time: about 2 s for
+    the 128x128 Cornell box and ``two-spheres.xml`` on 2 cores, kernels
+    cached."""
     scene = load(scene)
     options = {k: v for k, v in options.items() if k not in ("budget", "spp")}
     capacity = options.get("pool_capacity", RenderOptions().pool_capacity)
