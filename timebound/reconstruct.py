@@ -80,9 +80,10 @@ FILTER_FULL_SPP = 0.5
 #: times it from FILTER_FULL_SPP, and never below GAIN_FLOOR: films of half
 #: a sample to one hold holes, which the filter fills and does not filter
 #: (``teapot.nff`` at 0.58 samples a pixel: 0.14 of fill's error, 0.066 at
-#: one, for five levels). Measured at one sample a pixel on four scenes
-#: the gain was within 15% of the one against the reference; on
-#: ``sc98.dat`` it was 0.24 where the reference says 0.37.
+#: one, for five levels). Measured at one sample a pixel, the gain at
+#: five levels was within 10% of the one against the reference on four
+#: scenes (at one and two levels on the Cornell box, 16% and 28% below
+#: it); on ``sc98.dat`` it was 0.24 where the reference says 0.37.
 GAIN_MARGIN = 1.5
 GAIN_FLOOR = 0.03
 #: ``auto`` skips a guided method when the raw image's estimated relMSE is
