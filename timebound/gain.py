@@ -53,7 +53,7 @@ def calibrate(scene_key, films: list, kernel: np.ndarray | None = None) -> tuple
     against the other; the mean of both), and keep it for ``scene_key``."""
     from . import reconstruct
     x, y, z = films
-    rgb = [film.raw[..., :3] for film in (x, y, z)]
+    rgb = [film.raw[..., :3] for film in (x, y)]
 
     def filtered(film, levels):
         weights = film.coverage.astype(np.float32)
