@@ -209,10 +209,7 @@ def warmup(scene, **options) -> Report:
                 render(scene, spp=spp, **{**options, "reconstruct": method})
                 render(scene, spp=2, **{**options, "reconstruct": method})
         # What the filter gains on this scene, which auto weighs it by.
-        films = [render(scene, spp=gain.CALIBRATION_SPP,
-                        **{**options, "reconstruct": "filter", "seed": 1 + seed})
-                 for seed in range(gain.CALIBRATION_FILMS)]
-        gain.calibrate(id(scene), films, reconstruct.film_kernel(film.rfilter()))
+        gain.measure(scene, **options)
     if options.get("reconstruct", "auto") in ("auto", "filter"):
         reconstruct.compile_hole_filling()
     if options.get("reconstruct", "auto") != "none":

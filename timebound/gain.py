@@ -46,26 +46,39 @@ def noise2noise_gain(filtered: np.ndarray, noisy: np.ndarray, independent: np.nd
     return 2.0 * float(np.mean(weight * np.square(filtered - independent))) / between - 1.0
 
 
+def measure(scene, **options) -> tuple:
+    """Trace the CALIBRATION_FILMS films of ``scene`` (with the render
+    ``options`` given, the filter's features recorded) and
+    :func:`calibrate` the filter's gain on it from them."""
+    from . import reconstruct
+    from .api import render
+    films = [render(scene, spp=CALIBRATION_SPP,
+                    **{**options, "reconstruct": "filter", "seed": 1 + seed})
+             for seed in range(CALIBRATION_FILMS)]
+    return calibrate(id(scene), films,
+                     reconstruct.film_kernel(scene.sensors()[0].film().rfilter()))
+
+
 def calibrate(scene_key, films: list, kernel: np.ndarray | None = None) -> tuple:
     """Measure the filter's gain on a scene from CALIBRATION_FILMS renders
     (:class:`timebound.api.Result`, ``reconstruct='filter'``, dense, seeds
     independent), at every number of levels (each film of the pair filtered,
     against the other; the mean of both), and keep it for ``scene_key``."""
     from . import reconstruct
-    x, y, z = films
-    rgb = [film.raw[..., :3] for film in (x, y)]
 
-    def filtered(film, levels):
+    def filtering(film):
+        """The film filtered with a number of levels (its guides made once)."""
         weights = film.coverage.astype(np.float32)
         guides = reconstruct.Guides(film.raw[..., :3], film.stats, kernel)
-        return reconstruct.reconstruct("filter", film.raw, weights, guides, kernel,
-                                       levels=levels)[0][..., :3]
-    image = np.maximum(filtered(z, 1), 0.0)
-    gains = []
-    for levels in range(1, reconstruct.LEVELS + 1):
-        fx, fy = filtered(x, levels), filtered(y, levels)
-        gains.append(0.5 * (noise2noise_gain(fx, rgb[0], rgb[1], image)
-                            + noise2noise_gain(fy, rgb[1], rgb[0], image)))
+        return lambda levels: reconstruct.reconstruct("filter", film.raw, weights, guides,
+                                                      kernel, levels=levels)[0][..., :3]
+    x, y, z = films
+    filter_x, filter_y = filtering(x), filtering(y)
+    image = np.maximum(filtering(z)(1), 0.0)
+    rgb_x, rgb_y = x.raw[..., :3], y.raw[..., :3]
+    gains = [0.5 * (noise2noise_gain(filter_x(levels), rgb_x, rgb_y, image)
+                    + noise2noise_gain(filter_y(levels), rgb_y, rgb_x, image))
+             for levels in range(1, reconstruct.LEVELS + 1)]
     _measured[scene_key] = tuple(max(0.0, g) for g in gains)
     return _measured[scene_key]
 

@@ -58,11 +58,7 @@ def study(rounds: int, reps: int, progress=print, ref_spp: int = 512) -> str:
         progress(f"filter levels: {path.name} at {budget:g} s")
         scene, ref = warm_cell(path, params, ref_spp, "filter")
         kernel = reconstruct.film_kernel(scene.sensors()[0].film().rfilter())
-        # (as timebound.warmup measures it for auto)
-        measured = gain.calibrate(id(scene), [
-            timebound.render(scene, spp=gain.CALIBRATION_SPP, seed=1 + seed,
-                             reconstruct="filter") for seed in range(gain.CALIBRATION_FILMS)],
-            kernel)
+        measured = gain.measure(scene)      # (as timebound.warmup measures it for auto)
         errors = {method: [] for method in ["fill", *levels]}
         spp = []
         for seed in range(seeds):
