@@ -91,6 +91,56 @@ def test_fill_keeps_traced_pixels_and_fills_holes(shape):
     assert np.allclose(flat, 0.25)
 
 
+def _pull_push_reference(image, weights, cap=None):
+    """Pull-push as Gortler et al. state it, level by level in numpy: 2x2
+    sums of colour times weight and of weight (odd sizes padded with empty
+    pixels), each weight clamped to 1 with its colour; on the way back up,
+    each level's empty share taken from the level above. RGB of traced
+    pixels scaled to luminance ``cap`` at most as they are read."""
+    covered = (weights > 0).astype(np.float64)
+    colour = image.astype(np.float64) * covered[..., None]
+    if cap is not None:
+        luminance = colour[..., :3] @ np.array([0.212671, 0.715160, 0.072169])
+        colour[..., :3] *= np.minimum(1.0, cap / np.maximum(luminance, 1e-30))[..., None]
+    levels = [(colour, covered)]
+    while max(levels[-1][1].shape) > 1:
+        c, w = levels[-1]
+        h, wd = w.shape
+        c = np.pad(c, ((0, h % 2), (0, wd % 2), (0, 0)))
+        w = np.pad(w, ((0, h % 2), (0, wd % 2)))
+        sum_c = c[0::2, 0::2] + c[1::2, 0::2] + c[0::2, 1::2] + c[1::2, 1::2]
+        sum_w = w[0::2, 0::2] + w[1::2, 0::2] + w[0::2, 1::2] + w[1::2, 1::2]
+        clamped = np.minimum(sum_w, 1.0)
+        levels.append((sum_c * (clamped / np.maximum(sum_w, 1e-30))[..., None], clamped))
+    c, w = levels[-1]
+    filled = c / w[..., None]
+    for c, w in reversed(levels[:-1]):
+        up = np.repeat(np.repeat(filled, 2, 0), 2, 1)[:w.shape[0], :w.shape[1]]
+        filled = up * (1 - w)[..., None] + c
+    return np.where(covered[..., None] > 0, image, filled)
+
+
+@pytest.mark.parametrize("shape, channels", [((37, 53), 4), ((64, 1), 1), ((5, 130), 5), ((1, 1), 3)])
+def test_fill_is_the_pull_push_of_its_definition(shape, channels):
+    """The Dr.Jit pyramid agrees with the numpy one of the definition, to
+    float32's rounding, plain and capped at the upper quartile of the
+    traced pixels' luminance, on films of odd sizes and any channel count."""
+    from timebound.film import FILL_CAP_QUANTILE, pull_push
+    rng = np.random.default_rng(7)
+    for share in (0.02, 0.3, 0.9):
+        weights = ((rng.random(shape) < share) * rng.random(shape)).astype(np.float32)
+        weights.flat[-1] = 0.5
+        image = (rng.random(shape + (channels,)) ** 4 * 10).astype(np.float32)
+        image *= (weights > 0)[..., None]
+        assert np.allclose(pull_push(image, weights), _pull_push_reference(image, weights),
+                           rtol=1e-5, atol=1e-6)
+        if channels >= 3:
+            traced = image[weights > 0][:, :3] @ np.array([0.212671, 0.715160, 0.072169])
+            cap = np.sort(traced)[int(FILL_CAP_QUANTILE * (traced.size - 1))]
+            assert np.allclose(pull_push(image, weights, capped=True),
+                               _pull_push_reference(image, weights, cap), rtol=1e-5, atol=1e-6)
+
+
 def test_timeline_keeps_snapshots_off_the_clock(scene):
     """A snapshot at each time asked for, their own time off the clock.
     (Waves of at most 16K lanes, a few milliseconds each, so that no wave
@@ -168,16 +218,15 @@ def test_capped_fill_keeps_bright_samples_from_painting_dark_holes(share):
 
 
 def test_the_fills_warm_up_takes_every_way_of_pull_push(monkeypatch):
-    """Sparse and dense films, capped and plain: each first call in a
-    process pays numpy's set-up, which a render's budget must not."""
+    """Capped and plain: each first call in a process loads its kernels,
+    which a render's budget must not pay."""
     from timebound import film
     seen = set()
     plain = film.pull_push
 
     def recorded(image, weights, capped=False):
-        seen.add(((weights > 0).mean() <= film.SPARSE_SHARE, capped, image.shape))
+        seen.add((capped, image.shape, bool((weights > 0).any() and not (weights > 0).all())))
         return plain(image, weights, capped)
     monkeypatch.setattr(film, "pull_push", recorded)
     film.warm_up(20, 30, 4)
-    assert seen == {(sparse, capped, (20, 30, 4)) for sparse in (True, False)
-                    for capped in (True, False)}
+    assert seen == {(capped, (20, 30, 4), True) for capped in (True, False)}

@@ -455,7 +455,7 @@ def test_a_first_wave_is_traced_even_where_it_leaves_no_time_to_fill():
                 reconstruction="fill", whole_paths=True)
     p.paths = LinearCost(fixed=0.0, per_lane=1e-6, samples=3)
     p.finish = LinearCost(fixed=0.0, per_lane=0.0, samples=3)
-    p.fill = p.sparse_fill = LinearCost(fixed=0.01, per_lane=0.0, samples=3)      # 10 ms
+    p.fill = LinearCost(fixed=0.01, per_lane=0.0, samples=3)      # 10 ms
     first = p.plan(0, 0, 0.0105, remaining=pixels, next_rank=0)
     assert first.lanes >= MIN_WAVE
     assert p.plan(0, 0, 0.0105, remaining=pixels, next_rank=first.lanes).lanes == 0
@@ -464,41 +464,12 @@ def test_a_first_wave_is_traced_even_where_it_leaves_no_time_to_fill():
             == p.paths.lanes_within(0.020 - p.fill.reserve(pixels)))
 
 
-def test_a_wave_that_leaves_the_film_sparse_keeps_the_sparse_fills_time():
-    """Holes in a sparse film are filled the cheaper way: a first wave that
-    stays within the sparse share keeps that fill's time and traces more
-    than one that keeps the dense fill's, but no more than the share; with
-    a film filter that spreads each sample over 25 pixels, the film is not
-    sparse and the dense fill's time is kept."""
-    from timebound.costmodel import LinearCost
-    from timebound.film import SPARSE_SHARE
-    pixels = 100_000
-
-    def first_wave(reach, sparse_fill_s):
-        p = Planner("sparse-fill-test", "deferred", 1 << 17, 1 << 17, deadline=1.0,
-                    pixels=pixels, reconstruction="fill", whole_paths=True, sample_reach=reach)
-        p.paths = LinearCost(fixed=0.0, per_lane=1e-7, samples=3)
-        p.finish = LinearCost(fixed=0.0, per_lane=0.0, samples=3)
-        p.fill = LinearCost(fixed=0.010, per_lane=0.0, samples=3)
-        p.sparse_fill = LinearCost(fixed=sparse_fill_s, per_lane=0.0, samples=3)
-        return p.plan(0, 0, 0.012, remaining=pixels, next_rank=0).lanes
-    try:
-        dense = first_wave(25, 0.004)
-        assert dense == LinearCost(0.0, 1e-7).lanes_within(0.012 - 0.0105)
-        sparse = first_wave(1, 0.004)
-        assert dense < sparse == int(SPARSE_SHARE * pixels)       # (the time fits more)
-        assert dense < first_wave(1, 0.0095) < int(SPARSE_SHARE * pixels)
-    finally:
-        forget("sparse-fill-test")
-
-
-def test_fill_times_teach_the_model_of_the_films_sparseness():
-    """A fill's time goes to the sparse or the dense model by the share of
-    pixels with weight; an empty film, whose fill does nothing, teaches
-    neither; a filter that filled holes does not teach the filter's, but
-    the time it took to fill them teaches the model of that step."""
+def test_fill_times_teach_the_fills_model():
+    """A fill's time teaches the fill's model; an empty film, whose fill
+    does nothing, does not; a filter that filled holes does not teach the
+    filter's, but the time it took to fill them teaches the model of that
+    step."""
     from types import SimpleNamespace
-    from timebound.film import SPARSE_SHARE
     from timebound.scheduler import _learn_reconstruction
     key, pixels = "learn-fill-test", 1000
     p = Planner(key, "deferred", 1 << 16, 1 << 16, deadline=1.0, pixels=pixels)
@@ -509,14 +480,14 @@ def test_fill_times_teach_the_model_of_the_films_sparseness():
             done = SimpleNamespace(times=times, cold=False, holes=share < 1.0)
             _learn_reconstruction(p, done, covered)
             return {kind: cost(key, kind, pixels).samples
-                    for kind in ("fill", "fill-sparse", "filter", "filter-holes")}
-        def samples(fill, sparse, filter, holes):
-            return {"fill": fill, "fill-sparse": sparse, "filter": filter, "filter-holes": holes}
-        assert learn(SPARSE_SHARE / 2, fill=0.001) == samples(0, 1, 0, 0)
-        assert learn(0.5, fill=0.002) == samples(1, 1, 0, 0)
-        assert learn(0.0, fill=0.0) == samples(1, 1, 0, 0)
-        assert learn(0.5, filter=0.003, **{"filter-holes": 0.001}) == samples(1, 1, 0, 1)
-        assert learn(1.0, filter=0.003) == samples(1, 1, 1, 1)
+                    for kind in ("fill", "filter", "filter-holes")}
+        def samples(fill, filter, holes):
+            return {"fill": fill, "filter": filter, "filter-holes": holes}
+        assert learn(0.05, fill=0.001) == samples(1, 0, 0)
+        assert learn(0.5, fill=0.002) == samples(2, 0, 0)
+        assert learn(0.0, fill=0.0) == samples(2, 0, 0)
+        assert learn(0.5, filter=0.003, **{"filter-holes": 0.001}) == samples(2, 0, 1)
+        assert learn(1.0, filter=0.003) == samples(2, 1, 1)
     finally:
         forget(key), forget(film_key(pixels))
 
@@ -723,8 +694,7 @@ def test_holes_are_left_black_when_filling_them_no_longer_fits():
     from timebound.planner import _costs
     key = "no-time-to-fill"
     try:
-        # (1% of the pixels traced: the sparse fill's model)
-        _costs[(key, "fill-sparse")] = LinearCost(fixed=0.0, per_lane=1e-8, samples=3)   # 1 ms
+        _costs[(key, "fill")] = LinearCost(fixed=0.0, per_lane=1e-8, samples=3)   # 1 ms
         weights = np.zeros((100, 1000), np.float32)
         weights[:, :10] = 1.0
         tensor = np.ones((100, 1000, 3), np.float32) * weights[..., None]

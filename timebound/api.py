@@ -221,8 +221,7 @@ def warmup(scene, **options) -> Report:
     if options.get("reconstruct", "auto") in ("auto", "fill"):
         # auto's short budgets trace waves that record no features (their
         # holes only filled), which the guided renders below do not
-        # calibrate; and where a short budget leaves the film sparse, its
-        # holes are filled the cheaper way, with a model of its own.
+        # calibrate.
         for budget in (0.05, 0.02):
             render(scene, spp=spp, budget=budget, **{**options, "reconstruct": "fill"})
     if options.get("reconstruct", "auto") in ("auto", "filter"):

@@ -114,9 +114,10 @@ def default_develop_cost() -> LinearCost:
     return LinearCost(fixed=1e-3, per_lane=4e-8)
 
 
-def default_sparse_fill_cost() -> LinearCost:
-    # Filling a film of few traced pixels: about 6 ms at 512x512.
-    return LinearCost(fixed=1e-3, per_lane=2e-8)
+def default_fill_cost() -> LinearCost:
+    # Per pixel: pull-push hole filling, about 5 ms at 512x512 and 2 ms at
+    # 256x256, whatever the share traced.
+    return LinearCost(fixed=1e-3, per_lane=1.5e-8)
 
 
 def default_filter_cost() -> LinearCost:

@@ -19,8 +19,7 @@ from dataclasses import dataclass
 
 from .costmodel import (LinearCost, default_develop_cost, default_filter_cost,
                         default_filter_holes_cost, default_filter_level_cost, default_oidn_cost,
-                        default_path_cost, default_sparse_fill_cost, default_wave_cost)
-from .film import SPARSE_SHARE
+                        default_fill_cost, default_path_cost, default_wave_cost)
 
 #: Smallest wave worth launching under a deadline.
 MIN_WAVE = 256
@@ -56,15 +55,6 @@ def film_key(pixels: int) -> tuple:
     return ("film", pixels)
 
 
-def fill_kind(covered: float) -> str:
-    """The model of hole filling for a film with weight in the share
-    ``covered`` of its pixels: filled pixel by pixel up to SPARSE_SHARE
-    (:func:`timebound.film.pull_push`), about half the cost of the whole
-    arrays above it (6 against 10-13 ms at 512x512, in renders of
-    teapot.nff), so each way has its own model."""
-    return "fill-sparse" if covered <= SPARSE_SHARE else "fill"
-
-
 def cost(scene_key, kind: str, pixels: int | None = None) -> LinearCost:
     """The model of a kind of wave or step of the scene keyed ``scene_key``;
     of a reconstruction, of a film of ``pixels`` pixels."""
@@ -72,8 +62,8 @@ def cost(scene_key, kind: str, pixels: int | None = None) -> LinearCost:
         if not pixels:
             raise ValueError(f"cost: the model of {kind!r} is per film size: give its pixels")
         return _costs.setdefault((film_key(pixels), kind), _SCENE_FREE[kind]())
-    prior = (default_sparse_fill_cost if kind == "fill-sparse" else
-             default_develop_cost if kind.startswith("finish") or kind == "fill" else
+    prior = (default_fill_cost if kind == "fill" else
+             default_develop_cost if kind.startswith("finish") else
              default_path_cost if kind.startswith("paths") else default_wave_cost)
     return _costs.setdefault((scene_key, kind), prior())
 
@@ -131,7 +121,6 @@ class Planner:
         # filter less the levels planned left out.
         methods = (reconstruction,) if isinstance(reconstruction, str) else tuple(reconstruction)
         self.fill = cost(scene_key, "fill") if methods != ("none",) else None
-        self.sparse_fill = cost(scene_key, "fill-sparse")
         #: Pixels a camera sample gives weight to (the film's filter).
         self.sample_reach = sample_reach
         self.guided = [self.cost(m).less(self.cost("filter-level"), filter_levels_left_out)
@@ -143,28 +132,20 @@ class Planner:
         self.finish = cost(scene_key, "finish-" + shadows)
         self.survival = _survival.get(scene_key, 0.7)
 
-    def reserve_after(self, traced: int, sparse: bool = False) -> float:
+    def reserve_after(self, traced: int) -> float:
         """Time to reconstruct the image after the last wave, if by then
         ``traced`` camera samples were traced: every guided method planned
         (``reconstruction``: a method or a sequence of them, tried in turn),
         and hole filling while the samples may not cover the image (one per
         pixel) and the film was not seen covered, or the filter is planned
-        (its own way then); that of a sparse film if ``sparse`` (the
-        render's samples will reach at most :meth:`sparse_samples`)."""
+        (its own way then)."""
         reserve = sum(model.reserve(self.pixels) for model in self.guided)
         # (The filter fills the pixels without a sample of their own, which
         # the film's filter may have covered with its neighbours' weight.)
         if (self.fill is not None and traced < self.pixels
                 and (not self.covered or self.fills_holes)):
-            fill = (self.filter_holes if self.fills_holes else
-                    self.sparse_fill if sparse else self.fill)
-            reserve += fill.reserve(self.pixels)
+            reserve += (self.filter_holes if self.fills_holes else self.fill).reserve(self.pixels)
         return reserve
-
-    def sparse_samples(self) -> int:
-        """Camera samples (of the first pass) up to which the film stays
-        sparse, its holes filled the cheaper way (:func:`fill_kind`)."""
-        return int(SPARSE_SHARE * self.pixels / self.sample_reach)
 
     def cost(self, kind: str) -> LinearCost:
         """The model of a kind of wave (of this render's kernels) or of a
@@ -253,13 +234,7 @@ class Planner:
             develop = self.finish.reserve(0)
             lanes = fitting(develop + self.reserve_after(self.pixels))
             if next_rank + lanes < self.pixels:
-                # The dense fill's time kept, or the sparse fill's for a wave
-                # that leaves the film sparse, whichever traces more.
                 with_fill = fitting(develop + self.reserve_after(next_rank))
-                sparse_room = self.sparse_samples() - next_rank
-                if sparse_room > with_fill:
-                    with_fill = max(with_fill, min(sparse_room, fitting(
-                        develop + self.reserve_after(next_rank, sparse=True))))
                 # A first wave too small to launch with that time kept is
                 # traced without it, and one too small beside the guided
                 # method's time without that too: samples with their holes

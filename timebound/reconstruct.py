@@ -36,7 +36,6 @@ import mitsuba as mi
 import numpy as np
 
 from .film import pull_push
-from .planner import fill_kind
 
 METHODS = ("auto", "none", "fill", "filter", "oidn")
 #: Methods that read the per-pixel features and moments.
@@ -718,8 +717,7 @@ def finish(requested: str, planned: str, reason: str, tensor: np.ndarray, weight
         the fill's own pace: holes left black cost far more error than a
         guided method given up (at 20 ms on ``teapot.nff``, 0.40 against
         0.12 filled), and a fill's misfit a few milliseconds."""
-        covered = float((weights > 0).mean())
-        if (covered < 1.0 and costs(fill_kind(covered)).predict(weights.size)
+        if (not (weights > 0).all() and costs("fill").predict(weights.size)
                 > time_left - (time.perf_counter() - t0)):
             method, why = "none", why + "; no time left to fill the holes"
         else:

@@ -23,7 +23,7 @@ import numpy as np
 from .analysis import allowed_switches, analyze
 from .background import single_sample_pixels
 from .film import block_covers_film, coverage
-from .planner import Planner, costs_of, fill_kind
+from .planner import Planner, costs_of
 from .planner import cost as planner_cost
 from . import frozen, gain, machine, reconstruct
 from .integrators.features import PixelStats
@@ -361,14 +361,14 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
 def _learn_reconstruction(planner: Planner, done, covered: np.ndarray) -> None:
     """What a render's reconstruction teaches the cost models (``covered``:
     the pixels with weight): the fill's cost only where there were holes
-    and samples to fill them from, in the model of the film's sparseness;
+    and samples to fill them from;
     the filter's only where it filled none (Reconstruction.holes), and
     where it did, the model of that step; OIDN's not from a first call,
     which creates its device."""
     for ran, seconds in done.times.items():
         if ran == "fill":
             if covered.any() and not covered.all():
-                planner.cost(fill_kind(float(covered.mean()))).update(covered.size, seconds)
+                planner.cost("fill").update(covered.size, seconds)
         elif ran != "none" and not (done.cold and ran == "oidn") and not (
                 ran == "filter" and done.holes):
             planner.cost(ran).update(covered.size, seconds)
