@@ -212,15 +212,18 @@ def test_each_film_size_has_its_own_reconstruction_cost_model():
 
 def test_warm_up_measures_the_guided_methods_at_the_films_size():
     """auto plans from the filter's and OIDN's models of this film's size:
-    warm-up measures both there, whichever auto then picks, and what the
-    filter gains on the scene."""
+    warm-up measures both there, whichever auto then picks, what the
+    filter gains on the scene, and the time of filling the holes of a film
+    cut short (a prior too low would keep the fill from ever running, so
+    from ever being measured)."""
     from timebound import gain
-    scene = plane_scene(res=24)                    # (a size no other test renders)
+    res = 56                                       # (a size no other test renders)
+    scene = plane_scene(res=res)
     try:
         timebound.warmup(scene)
         methods = ("filter", "oidn") if reconstruct.oidn_available() else ("filter",)
-        for method in methods + ("filter-level",):
-            assert cost(id(scene), method, 24 * 24).samples >= 1, method
+        for method in methods + ("filter-level", "fill"):
+            assert cost(id(scene), method, res * res).samples >= 1, method
         measured = gain.measured(id(scene))
         assert len(measured) == reconstruct.LEVELS and all(g >= 0 for g in measured)
     finally:

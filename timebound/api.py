@@ -218,23 +218,44 @@ def warmup(scene, **options) -> Report:
     # their own (a film no wave wrote), 10 ms to compile on a 512x512 image.
     render(scene, spp=spp, budget=1e-4, **options)
     planner.forget(id(scene))
+    shadows = options.get("shadows", RenderOptions().shadows)
+
+    def half_pass(waves: str, *steps: str) -> float:
+        """A budget for half a pass of ``waves`` beside the reserved time
+        of ``steps`` (and of the finish): on a film whose pass takes longer
+        than those steps, it leaves holes to fill (unless the film's filter
+        spreads each sample over its neighbours)."""
+        return (planner.cost(id(scene), waves, pixels).upper(pixels // 2)
+                + sum(planner.cost(id(scene), kind, pixels).reserve(pixels)
+                      for kind in steps + ("finish-" + shadows,)))
     if options.get("reconstruct", "auto") in ("auto", "fill"):
         # auto's short budgets trace waves that record no features (their
         # holes only filled), which the guided renders below do not
-        # calibrate.
+        # calibrate. Then half a pass teaches the fill's model: a prior too
+        # low would keep the fill from ever running, refused at the end of
+        # every short render, so from ever being measured. Where this
+        # render did not fill (a wave ran late, or a small film's pass fit),
+        # the fill is timed here, on the film it left with every other
+        # pixel dropped (its time hardly depends on the share traced).
         for budget in (0.05, 0.02):
             render(scene, spp=spp, budget=budget, **{**options, "reconstruct": "fill"})
+        half = render(scene, spp=spp, budget=half_pass("paths", "fill"),
+                      **{**options, "reconstruct": "fill"})
+        fill = planner.cost(id(scene), "fill", pixels)
+        if not fill.samples:
+            weights = half.coverage.astype(np.float32)
+            weights.reshape(-1)[::2] = 0.0
+            for _ in range(2):
+                t = time.perf_counter()
+                reconstruct.reconstruct("fill", half.raw, weights, None)
+                fill.update(pixels, time.perf_counter() - t)
     if options.get("reconstruct", "auto") in ("auto", "filter"):
         # A filter on a first pass cut short also fills the holes it leaves,
         # a step with a model of its own (per film size) that films with
         # every pixel sampled do not teach: its prior, taken in full, made
         # the first such filter on two-spheres.xml end 12 ms late. A budget
         # of half a pass beside the filter's reserved time teaches it.
-        shadows = options.get("shadows", RenderOptions().shadows)
-        half_pass = planner.cost(id(scene), "paths+features", pixels).upper(pixels // 2)
-        reserved = sum(planner.cost(id(scene), kind, pixels).reserve(pixels)
-                       for kind in ("filter", "filter-holes", "finish-" + shadows))
-        render(scene, spp=spp, budget=half_pass + reserved,
+        render(scene, spp=spp, budget=half_pass("paths+features", "filter", "filter-holes"),
                **{**options, "reconstruct": "filter"})
     render(scene, spp=spp, budget=0.3, **options)
     render(scene, spp=spp, budget=0.1, **options)

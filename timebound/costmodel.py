@@ -115,9 +115,9 @@ def default_develop_cost() -> LinearCost:
 
 
 def default_fill_cost() -> LinearCost:
-    # Per pixel: pull-push hole filling, about 5 ms at 512x512 and 2 ms at
-    # 256x256, whatever the share traced.
-    return LinearCost(fixed=1e-3, per_lane=1.5e-8)
+    # Per pixel: pull-push hole filling, whatever the share traced: about
+    # 5 ms at 512x512 and 2 ms at 256x192, on 2 cores.
+    return LinearCost(fixed=1.5e-3, per_lane=1.4e-8)
 
 
 def default_filter_cost() -> LinearCost:

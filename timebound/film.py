@@ -13,6 +13,9 @@ without bound, one made too dark at most about one.
 
 from __future__ import annotations
 
+import functools
+from dataclasses import dataclass
+
 import drjit as dr
 import mitsuba as mi
 import numpy as np
@@ -59,42 +62,69 @@ def pull_push(image: np.ndarray, weights: np.ndarray, capped: bool = False) -> n
     source = mi.Float(np.ascontiguousarray(image, np.float32).ravel())
     weight = mi.Float(np.ascontiguousarray(weights, np.float32).ravel())
     cap = dr.opaque(mi.Float, _cap(image, covered)) if capped else None
-    sizes = [(h, w)]
-    while max(sizes[-1]) > 1:
-        sizes.append(((sizes[-1][0] + 1) // 2, (sizes[-1][1] + 1) // 2))
+    levels = _levels(h, w)
     # Pull: each level holds C planes of colour times weight (the weights
     # summed and clamped to 1), then the weight, so that each push is one
     # multiply-add. Levels go up to 1x1: a level whose cells all have
     # weight passes the one below it through unchanged.
-    levels = [_pull_traced(source, weight, c, cap, sizes[0], sizes[1])]
-    for fine, coarse in zip(sizes[1:], sizes[2:]):
-        levels.append(_pull(levels[-1], fine, coarse))
-        dr.eval(levels[-1])
-    top = levels[-1]
+    pyramid = [_pull_traced(source, weight, c, cap, levels[0], levels[1])]
+    for fine, coarse in zip(levels[1:], levels[2:]):
+        pyramid.append(_pull(pyramid[-1], fine, coarse))
+        dr.eval(pyramid[-1])
+    top = pyramid[-1]
     color = [plane / dr.maximum(top[c], 1e-30) for plane in top[:c]]
-    for level in range(len(levels) - 2, -1, -1):
-        color = _push(color, levels[level], sizes[level + 1], sizes[level + 2])
+    for k in range(len(pyramid) - 2, -1, -1):
+        color = _push(color, pyramid[k], levels[k + 1], levels[k + 2])
         dr.eval(color)
-    filled = _push_traced(color, source, weight, sizes[0], sizes[1])
+    filled = _push_traced(color, source, weight, levels[0], levels[1])
     return filled.numpy().reshape(h, w, c).astype(image.dtype, copy=False)
 
 
-def _divmod(index: mi.Int32, divisor: int):
-    """``index // divisor`` and ``index % divisor`` (index >= 0) through
-    float64: a vector integer division is split into scalar ones, 7x slower."""
-    quotient = mi.Int32(dr.floor((mi.Float64(index) + 0.5) * dr.opaque(mi.Float64, 1 / divisor)))
-    return quotient, index - quotient * dr.opaque(mi.Int32, divisor)
+@dataclass(frozen=True)
+class _Level:
+    """A level of the pyramid (the film, then each half of the one below,
+    rounded up, to 1x1): its size, and that size as the kernels read it,
+    opaque (as literals, every film size would compile kernels of its own)."""
+    height: int
+    width: int
+    opaque_height: mi.Int32
+    opaque_width: mi.Int32
+    #: 1 / width, for rows and columns by a float64 multiply: a vector
+    #: integer division is split into scalar ones, 7x slower.
+    inverse_width: mi.Float64
+
+    @property
+    def pixels(self) -> int:
+        return self.height * self.width
+
+    def position(self, index: mi.Int32):
+        """Row and column of its pixels ``index``."""
+        y = mi.Int32(dr.floor((mi.Float64(index) + 0.5) * self.inverse_width))
+        return y, index - y * self.opaque_width
 
 
-def _children(cell: mi.Int32, fine: tuple, coarse: tuple):
-    """The flat indices in the fine level (``fine``: H, W) of the 2x2
-    pixels under each ``cell`` of the coarse one, and which of them exist."""
-    height, width = (dr.opaque(mi.Int32, n) for n in fine)
-    cy, cx = _divmod(cell, coarse[1])
+@functools.lru_cache(maxsize=16)
+def _levels(height: int, width: int) -> tuple:
+    """The levels of a film's pyramid, made once per film size: each opaque
+    value is a transfer of its own (60 at 512x512), which a render's fill
+    would pay every time."""
+    sizes = [(height, width)]
+    while max(sizes[-1]) > 1:
+        sizes.append(((sizes[-1][0] + 1) // 2, (sizes[-1][1] + 1) // 2))
+    levels = tuple(_Level(h, w, dr.opaque(mi.Int32, h), dr.opaque(mi.Int32, w),
+                          dr.opaque(mi.Float64, 1 / w)) for h, w in sizes)
+    dr.eval(levels)
+    return levels
+
+
+def _children(cell: mi.Int32, fine: _Level, coarse: _Level):
+    """The flat indices in ``fine`` of the 2x2 pixels under each ``cell`` of
+    ``coarse``, the level above it, and which of them exist."""
+    cy, cx = coarse.position(cell)
     for dy in (0, 1):
         for dx in (0, 1):
             y, x = 2 * cy + dy, 2 * cx + dx
-            yield y * width + x, (y < height) & (x < width)
+            yield y * fine.opaque_width + x, (y < fine.opaque_height) & (x < fine.opaque_width)
 
 
 def _clamped(sums: list) -> list:
@@ -105,10 +135,10 @@ def _clamped(sums: list) -> list:
     return [plane * scale for plane in sums[:-1]] + [clamped]
 
 
-def _pull_traced(source, weight, channels: int, cap, fine: tuple, coarse: tuple) -> list:
+def _pull_traced(source, weight, channels: int, cap, fine: _Level, coarse: _Level) -> list:
     """The first pull, from the film itself (``source``: H x W x C flat;
     each pixel with ``weight`` counts one), capped at ``cap`` unless None."""
-    cell = dr.arange(mi.Int32, coarse[0] * coarse[1])
+    cell = dr.arange(mi.Int32, coarse.pixels)
     sums = [mi.Float(0)] * (channels + 1)
     for pixel, exists in _children(cell, fine, coarse):
         traced = dr.select(dr.gather(mi.Float, weight, pixel, exists) > 0, 1.0, 0.0)
@@ -124,44 +154,47 @@ def _pull_traced(source, weight, channels: int, cap, fine: tuple, coarse: tuple)
     return level
 
 
-def _pull(level: list, fine: tuple, coarse: tuple) -> list:
-    """One pull step: 2x2 sums of the fine level's planes."""
-    cell = dr.arange(mi.Int32, coarse[0] * coarse[1])
-    sums = [mi.Float(0)] * len(level)
+def _pull(planes: list, fine: _Level, coarse: _Level) -> list:
+    """One pull step: 2x2 sums of the ``planes`` of ``fine``."""
+    cell = dr.arange(mi.Int32, coarse.pixels)
+    sums = [mi.Float(0)] * len(planes)
     for pixel, exists in _children(cell, fine, coarse):
         sums = [total + dr.gather(mi.Float, plane, pixel, exists)
-                for total, plane in zip(sums, level)]
+                for total, plane in zip(sums, planes)]
     return _clamped(sums)
 
 
-def _parent(fine: tuple, coarse: tuple):
-    """Each pixel of the fine level (``fine``: H, W) and the cell above it."""
-    pixel = dr.arange(mi.Int32, fine[0] * fine[1])
-    y, x = _divmod(pixel, fine[1])
-    return pixel, (y >> 1) * dr.opaque(mi.Int32, coarse[1]) + (x >> 1)
+def _parent(pixel: mi.Int32, fine: _Level, coarse: _Level) -> mi.Int32:
+    """The cell of ``coarse`` above each ``pixel`` of ``fine``."""
+    y, x = fine.position(pixel)
+    return (y >> 1) * coarse.opaque_width + (x >> 1)
 
 
-def _push(color: list, level: list, fine: tuple, coarse: tuple) -> list:
-    """One push step: the coarse colour where the fine level lacks weight."""
-    pixel, parent = _parent(fine, coarse)
-    missing = 1 - dr.gather(mi.Float, level[-1], pixel)
+def _push(color: list, planes: list, fine: _Level, coarse: _Level) -> list:
+    """One push step, onto ``fine`` (``planes``: its pulled ones): the
+    colour of ``coarse`` where it lacks weight."""
+    pixel = dr.arange(mi.Int32, fine.pixels)
+    parent = _parent(pixel, fine, coarse)
+    missing = 1 - dr.gather(mi.Float, planes[-1], pixel)
     return [dr.fma(dr.gather(mi.Float, plane, parent), missing,
                    dr.gather(mi.Float, weighted, pixel))
-            for plane, weighted in zip(color, level)]
+            for plane, weighted in zip(color, planes)]
 
 
-def _push_traced(color: list, source, weight, fine: tuple, coarse: tuple) -> mi.Float:
-    """The last push, onto the film (H x W x C flat): traced pixels keep
-    their value exactly, the others take the colour above them. (A channel
-    a kernel: Dr.Jit launches each scatter on its own.)"""
+def _push_traced(color: list, source, weight, fine: _Level, coarse: _Level) -> mi.Float:
+    """The last push, onto the film (H x W x C flat, a lane a value):
+    traced pixels keep their value exactly, the others take the colour of
+    the cell above them, of their channel."""
     channels = len(color)
-    pixel, parent = _parent(fine, coarse)
-    traced = dr.gather(mi.Float, weight, pixel) > 0
-    filled = dr.empty(mi.Float, fine[0] * fine[1] * channels)
+    index = dr.arange(mi.Int32, fine.pixels * channels)
+    pixel = index // channels           # (a literal divisor: a multiply and shifts)
+    channel = index - pixel * channels
+    parent = _parent(pixel, fine, coarse)
+    above = mi.Float(0)
     for k, plane in enumerate(color):
-        index = pixel * channels + k
-        dr.scatter(filled, dr.select(traced, dr.gather(mi.Float, source, index),
-                                     dr.gather(mi.Float, plane, parent)), index)
+        ours = channel == k
+        above = dr.select(ours, dr.gather(mi.Float, plane, parent, ours), above)
+    filled = dr.select(dr.gather(mi.Float, weight, pixel) > 0, source, above)
     dr.eval(filled)
     return filled
 
