@@ -4,7 +4,8 @@ Renders cut short by tiny budgets (a first pass unfinished) are filled in
 three ways from the same traced pixels: left black, plain pull-push, and
 the capped pull-push of the ``fill`` method (:func:`timebound.film.pull_push`). Comparing
 them on the same renders leaves the timing of the renders out of the
-comparison.
+comparison. Beside them: in how many renders the fill ran inside the
+budget, and how long it took there.
 """
 
 from __future__ import annotations
@@ -57,25 +58,32 @@ def study(rounds: int, reps: int, progress=print, ref_spp: int = 512) -> str:
              f"left black, filled by plain pull-push, and by the pull-push that caps (`fill`) "
              f"each traced pixel at the upper quartile of their luminance. Median "
              f"relMSE against Mitsuba `path` at {ref_spp} spp; coverage: the share of "
-             f"pixels traced.", "",
-             "| scene | budget (s) | coverage | black | plain pull-push | capped (`fill`) |",
-             "|---|---|---|---|---|---|"]
+             f"pixels traced; filled: the renders whose fill ran inside the budget, and "
+             f"its median time there.", "",
+             "| scene | budget (s) | coverage | black | plain pull-push | capped (`fill`) "
+             "| filled | fill (ms) |",
+             "|---|---|---|---|---|---|---|---|"]
     for name, params, budget in cells():
         path = ROOT / name
         progress(f"hole filling: {path.name} at {budget:g} s")
         scene, ref = warm_cell(path, params, ref_spp, "fill")
         errors = {"black": [], "plain": [], "capped": []}
-        shares = []
+        shares, fill_times = [], []
         for seed in range(seeds):
             result = timebound.render(scene, budget=budget, spp=4096, seed=seed,
                                       reconstruct="fill")
             raw = np.ascontiguousarray(result.raw[..., :3])
             weights = result.coverage.astype(np.float32)
             shares.append(result.coverage.mean())
+            if result.report.reconstruction == "fill" and not result.coverage.all():
+                fill_times.append(result.report.reconstruction_time)
             for method, image in (("black", raw), ("plain", pull_push(raw, weights)),
                                   ("capped", pull_push(raw, weights, capped=True))):
                 errors[method].append(metrics.relmse(image, ref))
         label = " ".join([f"`{path.name}`"] + [f"{k}={v}" for k, v in params.items()])
+        holes = sum(share < 1 for share in shares)
+        fill_ms = f"{1e3 * np.median(fill_times):.1f}" if fill_times else "-"
         lines.append(f"| {label} | {budget:g} | {np.median(shares):.2f} | "
-                     + " | ".join(f"{np.median(errors[m]):.4g}" for m in errors) + " |")
+                     + " | ".join(f"{np.median(errors[m]):.4g}" for m in errors)
+                     + f" | {len(fill_times)} of {holes} | {fill_ms} |")
     return "\n".join(lines)
