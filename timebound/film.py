@@ -53,8 +53,9 @@ def pull_push(image: np.ndarray, weights: np.ndarray, capped: bool = False) -> n
     cell that holds an outlier is as bright as the outlier's share of it.
 
     The pyramid is one Dr.Jit kernel a level, whatever the share traced:
-    at 512x512 x 4 channels on two cores about 5 ms, where numpy took 10 ms
-    with 5% of the pixels traced and 12-20 ms with half."""
+    inside renders on two cores 3.1-3.8 ms at 512x512 and about 2 ms at
+    256x256 (BENCHMARKS.md, "hole-filling"), where numpy's took 10 ms at
+    512x512 with 5% of the pixels traced and 23 ms with half."""
     covered = weights > 0
     if covered.all() or not covered.any():
         return image
@@ -106,8 +107,8 @@ class _Level:
 @functools.lru_cache(maxsize=16)
 def _levels(height: int, width: int) -> tuple:
     """The levels of a film's pyramid, made once per film size: each opaque
-    value is a transfer of its own (60 at 512x512), which a render's fill
-    would pay every time."""
+    value is a transfer of its own, which every fill would pay otherwise
+    (about 60 a fill at 512x512)."""
     sizes = [(height, width)]
     while max(sizes[-1]) > 1:
         sizes.append(((sizes[-1][0] + 1) // 2, (sizes[-1][1] + 1) // 2))
