@@ -242,9 +242,9 @@ def warmup(scene, **options) -> Report:
         half = render(scene, spp=spp, budget=half_pass("paths", "fill"),
                       **{**options, "reconstruct": "fill"})
         fill = planner.cost(id(scene), "fill", pixels)
-        if not fill.samples:
-            weights = half.coverage.astype(np.float32)
-            weights.reshape(-1)[::2] = 0.0
+        weights = half.coverage.astype(np.float32)
+        weights.reshape(-1)[::2] = 0.0
+        if not fill.samples and weights.any():     # (a film without samples fills nothing)
             for _ in range(2):
                 t = time.perf_counter()
                 reconstruct.reconstruct("fill", half.raw, weights, None)
