@@ -101,7 +101,7 @@ class Planner:
     def __init__(self, scene_key, shadows: str, capacity: int, largest_wave: int,
                  deadline: float, whole_paths: bool = False, pixels: int = 1,
                  reconstruction="fill", features: str = "", later_pass: int | None = None,
-                 filter_levels_left_out: int = 0, sample_reach: int = 1):
+                 filter_levels_left_out: int = 0):
         self.key, self.capacity, self.largest_wave = scene_key, capacity, largest_wave
         self.has_deadline = deadline != math.inf
         self.whole_paths = whole_paths
@@ -121,8 +121,6 @@ class Planner:
         # filter less the levels planned left out.
         methods = (reconstruction,) if isinstance(reconstruction, str) else tuple(reconstruction)
         self.fill = cost(scene_key, "fill") if methods != ("none",) else None
-        #: Pixels a camera sample gives weight to (the film's filter).
-        self.sample_reach = sample_reach
         self.guided = [self.cost(m).less(self.cost("filter-level"), filter_levels_left_out)
                        if m == "filter" else self.cost(m) for m in methods if m in _SCENE_FREE]
         self.fills_holes = "filter" in methods

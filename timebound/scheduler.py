@@ -237,7 +237,6 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
                       later_pass=policy.later_pass,
                       reconstruction=reconstruct.fallbacks(options.reconstruct, method),
                       filter_levels_left_out=reconstruct.LEVELS - filter_levels,
-                      sample_reach=1 if kernel is None else len(kernel) ** 2,
                       features=("" if stats is None else
                                 "features" if stats.records_primary else "moments"))
 
