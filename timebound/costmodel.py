@@ -115,8 +115,10 @@ def default_develop_cost() -> LinearCost:
 
 
 def default_fill_cost() -> LinearCost:
-    # Per pixel: pull-push hole filling, whatever the share traced: about
-    # 5 ms at 512x512 and 2 ms at 256x192, on 2 cores.
+    # Per pixel: pull-push hole filling, whatever the share traced; a
+    # little above what renders on 2 cores measured (3.1-3.8 ms at 512x512,
+    # 1.7-2.3 at 256x192: BENCHMARKS.md, "hole-filling"), as a prior that
+    # is too low keeps the fill from running, so from being measured.
     return LinearCost(fixed=1.5e-3, per_lane=1.4e-8)
 
 
