@@ -187,6 +187,28 @@ def test_one_slow_wave_does_not_set_the_cost_model_but_a_lasting_slowdown_does()
     assert model.predict(1000) > 1.9 * usual
 
 
+def test_cost_model_learns_both_terms_from_waves_of_mixed_sizes():
+    """From the prior, waves of a render's sizes (probes, large waves, the
+    small ones near the deadline) on a machine whose step costs 0.8 ms plus
+    0.31 us a lane: the model's predictions come to the truth at every
+    size, the small waves' included (a fixed cost driven to 0 by the first
+    probe, and never learnt again, predicted a 600-lane wave at a quarter
+    of its time)."""
+    from timebound.costmodel import default_path_cost
+    def truth(lanes):
+        return 0.8e-3 + 3.1e-7 * lanes
+    model = default_path_cost()
+    for lanes in [4096, 16384, 65536] + [30000, 14000, 5000, 1500, 600] * 30:
+        model.update(lanes, truth(lanes))
+    for lanes in (600, 1500, 5000, 30000, 65536):
+        assert model.predict(lanes) == pytest.approx(truth(lanes), rel=0.02)
+    # Waves of one size leave the prediction at that size right.
+    model.update(600, 2 * truth(600))
+    for _ in range(30):
+        model.update(20000, truth(20000))
+    assert model.predict(20000) == pytest.approx(truth(20000), rel=1e-3)
+
+
 @pytest.mark.parametrize("share", [0.4, 0.1])     # whole arrays; traced pixels alone
 def test_capped_fill_keeps_bright_samples_from_painting_dark_holes(share):
     """A dim wall (0.05) beside a bright panel (2.0, an eighth of the

@@ -1,12 +1,17 @@
 """Online model of what a wave costs: ``seconds = fixed + per_lane * lanes``.
 
-Two terms, each learned from the waves that say most about it: a wave whose
-per-lane part is smaller than its fixed part refines the fixed cost, a larger
-one refines the cost per lane; both with exponential forgetting, so the model
-follows the machine as it speeds up or slows down. (A least-squares fit of
-both at once swings wildly when the sizes seen are few and alike.) One model
-per kind of wave; the models live for the process, so a second render of a
-scene starts from what the first one measured.
+Two terms, each learned from the waves that say most about it: a wave's
+misfit goes to the fixed cost in the share that the wave is small beside the
+waves seen, to the cost per lane in the share that it is large (normalised
+LMS on the regressor ``(1, lanes / typical)``), with exponential forgetting,
+so the model follows the machine as it speeds up or slows down. Waves of one
+size move only the prediction at that size. (A least-squares fit of both at
+once swings wildly when the sizes seen are few and alike; a split by which
+term of the model is larger left a fixed cost learnt as 0 there for good,
+as no wave's per-lane part is then below it: the last, small waves of
+renders on ``env-lit.xml`` took twice their prediction.) One model per kind
+of wave; the models live for the process, so a second render of a scene
+starts from what the first one measured.
 """
 
 from __future__ import annotations
@@ -19,6 +24,8 @@ from dataclasses import dataclass
 PEAK_DECAY = 0.9
 #: A measurement counts as at most this many times the model's prediction.
 OUTLIER = 1.5
+#: How fast the typical size of the waves seen is forgotten, per measurement.
+TYPICAL_DECAY = 0.8
 
 
 @dataclass
@@ -33,6 +40,9 @@ class LinearCost:
     #: The largest recent overrun, decaying by PEAK_DECAY a measurement: what
     #: a step that runs once, last, must allow for (see :meth:`reserve`).
     peak: float = 0.0
+    #: A decaying mean of the sizes measured: the scale at which a wave
+    #: counts as small (its misfit then teaches the fixed cost).
+    typical: float = 0.0
 
     def predict(self, lanes: int) -> float:
         return self.fixed + self.per_lane * lanes
@@ -80,11 +90,16 @@ class LinearCost:
             self.spread = self.forget * self.spread + (1 - self.forget) * max(0.0, residual)
             # (in full: it is what a step run once must allow for)
             self.peak = max(overrun, PEAK_DECAY * self.peak, 0.0)
-        if self.per_lane * lanes < self.fixed:
-            self.fixed = max(0.0, f * self.fixed + (1 - f) * (seconds - self.per_lane * lanes))
-        else:
-            measured = max(1e-10, (seconds - self.fixed) / lanes)
-            self.per_lane = f * self.per_lane + (1 - f) * measured
+        self.typical = (lanes if not self.samples else
+                        TYPICAL_DECAY * self.typical + (1 - TYPICAL_DECAY) * lanes)
+        # The step moves the prediction at this size by (1 - f) of the misfit:
+        # to the fixed cost the share 1 / (1 + r^2), r = lanes / typical.
+        r2 = (lanes / self.typical) ** 2 if self.typical > 0 else 0.0
+        step = (1 - f) * residual
+        fixed = max(0.0, self.fixed + step / (1.0 + r2))
+        if lanes:
+            self.per_lane = max(1e-10, self.per_lane + (step - (fixed - self.fixed)) / lanes)
+        self.fixed = fixed
         self.samples += 1
 
     def less(self, part: "LinearCost", count: int) -> "LinearCost":
