@@ -9,7 +9,7 @@ size move only the prediction at that size. (A least-squares fit of both at
 once swings wildly when the sizes seen are few and alike; a split by which
 term of the model is larger left a fixed cost learnt as 0 there for good,
 as no wave's per-lane part is then below it: the last, small waves of
-renders on ``env-lit.xml`` took twice their prediction.) One model per kind
+renders on ``env-lit.xml`` took 1.7 times their prediction and more.) One model per kind
 of wave; the models live for the process, so a second render of a scene
 starts from what the first one measured.
 """
