@@ -151,7 +151,10 @@ def default_filter_level_cost() -> LinearCost:
 
 def default_filter_holes_cost() -> LinearCost:
     # Per pixel: the holes a filter leaves filled (a median of the known
-    # neighbours, then pull-push), as the dense fill learnt at 320x240.
+    # neighbours, then pull-push). About three times what renders on 2
+    # cores take (3.2 ms at 320x240), a prior that warm-up, which fills
+    # such holes, replaces: too high, it only keeps the filter from a
+    # first render that warm-up skipped.
     return LinearCost(fixed=1e-3, per_lane=1.2e-7)
 
 
