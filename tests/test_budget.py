@@ -192,8 +192,8 @@ def test_cost_model_learns_both_terms_from_waves_of_mixed_sizes():
     small ones near the deadline) on a machine whose step costs 0.8 ms plus
     0.31 us a lane: the model's predictions come to the truth at every
     size, the small waves' included (a fixed cost driven to 0 by the first
-    probe, and never learnt again, predicted a 600-lane wave at a quarter
-    of its time)."""
+    probe, and never learnt again, predicted here a 600-lane wave at 0.4
+    of its time and a 30000-lane one at twice its time)."""
     from timebound.costmodel import default_path_cost
     def truth(lanes):
         return 0.8e-3 + 3.1e-7 * lanes
