@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 import timebound
+from timebound.integrators.features import LUMINANCE
 
 from conftest import shipped
 
@@ -100,7 +101,7 @@ def _pull_push_reference(image, weights, cap=None):
     covered = (weights > 0).astype(np.float64)
     colour = image.astype(np.float64) * covered[..., None]
     if cap is not None:
-        luminance = colour[..., :3] @ np.array([0.212671, 0.715160, 0.072169])
+        luminance = colour[..., :3] @ LUMINANCE
         colour[..., :3] *= np.minimum(1.0, cap / np.maximum(luminance, 1e-30))[..., None]
     levels = [(colour, covered)]
     while max(levels[-1][1].shape) > 1:
@@ -135,7 +136,7 @@ def test_fill_is_the_pull_push_of_its_definition(shape, channels):
         assert np.allclose(pull_push(image, weights), _pull_push_reference(image, weights),
                            rtol=1e-5, atol=1e-6)
         if channels >= 3:
-            traced = image[weights > 0][:, :3] @ np.array([0.212671, 0.715160, 0.072169])
+            traced = image[weights > 0][:, :3] @ LUMINANCE
             cap = np.sort(traced)[int(FILL_CAP_QUANTILE * (traced.size - 1))]
             assert np.allclose(pull_push(image, weights, capped=True),
                                _pull_push_reference(image, weights, cap), rtol=1e-5, atol=1e-6)
@@ -234,7 +235,7 @@ def test_capped_fill_keeps_bright_samples_from_painting_dark_holes(share):
     errors = {name: metrics.relmse(image, truth)
               for name, image in (("black", raw), ("plain", plain), ("capped", capped))}
     assert errors["plain"] > errors["black"] > errors["capped"], errors
-    luminance = capped @ np.array([0.212671, 0.715160, 0.072169], np.float32)
+    luminance = capped @ LUMINANCE
     cap = np.quantile(luminance[covered], 0.75)
     assert luminance[~covered].max() <= cap * (1 + 1e-5)
 
