@@ -92,12 +92,30 @@ def test_fill_keeps_traced_pixels_and_fills_holes(shape):
     assert np.allclose(flat, 0.25)
 
 
-def _pull_push_reference(image, weights, cap=None):
+def _upsampled_bilinearly(coarse, height, width):
+    """A level of the pyramid at the pixels of the one below: each cell's
+    centre sits between its 2x2 pixels (edges clamped)."""
+    def taps(n, cells):
+        position = np.clip((np.arange(n) - 0.5) / 2, 0, cells - 1)
+        low = np.floor(position).astype(int)
+        return low, np.minimum(low + 1, cells - 1), position - low
+    y0, y1, fy = taps(height, coarse.shape[0])
+    x0, x1, fx = taps(width, coarse.shape[1])
+    fx = fx[None, :, None]
+    rows = [coarse[y][:, x0] * (1 - fx) + coarse[y][:, x1] * fx for y in (y0, y1)]
+    return rows[0] * (1 - fy)[:, None, None] + rows[1] * fy[:, None, None]
+
+
+def _upsampled_by_block(coarse, height, width):
+    return np.repeat(np.repeat(coarse, 2, 0), 2, 1)[:height, :width]
+
+
+def _pull_push_reference(image, weights, cap=None, upsampled=_upsampled_bilinearly):
     """Pull-push as Gortler et al. state it, level by level in numpy: 2x2
     sums of colour times weight and of weight (odd sizes padded with empty
     pixels), each weight clamped to 1 with its colour; on the way back up,
-    each level's empty share taken from the level above. RGB of traced
-    pixels scaled to luminance ``cap`` at most as they are read."""
+    each level's empty share taken from the level above, ``upsampled``. RGB
+    of traced pixels scaled to luminance ``cap`` at most as they are read."""
     covered = (weights > 0).astype(np.float64)
     colour = image.astype(np.float64) * covered[..., None]
     if cap is not None:
@@ -116,8 +134,7 @@ def _pull_push_reference(image, weights, cap=None):
     c, w = levels[-1]
     filled = c / w[..., None]
     for c, w in reversed(levels[:-1]):
-        up = np.repeat(np.repeat(filled, 2, 0), 2, 1)[:w.shape[0], :w.shape[1]]
-        filled = up * (1 - w)[..., None] + c
+        filled = upsampled(filled, *w.shape) * (1 - w)[..., None] + c
     return np.where(covered[..., None] > 0, image, filled)
 
 
@@ -140,6 +157,24 @@ def test_fill_is_the_pull_push_of_its_definition(shape, channels):
             cap = np.sort(traced)[int(FILL_CAP_QUANTILE * (traced.size - 1))]
             assert np.allclose(pull_push(image, weights, capped=True),
                                _pull_push_reference(image, weights, cap), rtol=1e-5, atol=1e-6)
+
+
+def test_fill_interpolates_between_the_cells_of_the_pyramid():
+    """On a smooth image sampled every fourth pixel, the holes come out
+    closer to it than with each hole given its block's colour: the push
+    interpolates the level above instead of copying it."""
+    from timebound.film import pull_push
+    y, x = np.mgrid[0:64, 0:64].astype(np.float32)
+    image = np.repeat((1.0 + np.sin(x / 9.0) * np.cos(y / 7.0))[..., None], 3, axis=2)
+    weights = np.zeros((64, 64), np.float32)
+    weights[1::4, 1::4] = 1.0
+    holes = weights == 0
+    sparse = image * weights[..., None]
+
+    def error(filled):
+        return float(np.mean(np.abs(filled - image)[holes]))
+    blocks = error(_pull_push_reference(sparse, weights, upsampled=_upsampled_by_block))
+    assert error(pull_push(sparse, weights)) < 0.5 * blocks
 
 
 def test_timeline_keeps_snapshots_off_the_clock(scene):

@@ -4,7 +4,8 @@ Under a deadline some pixels may have no sample at all. Rather than leave
 them black, they are filled from their traced neighbours by pull-push
 (Gortler et al. 1996): the weighted image is averaged down a pyramid until
 every cell has weight, then the coarse levels fill the holes of the finer
-ones on the way back up. Traced pixels keep their values exactly. It runs
+ones on the way back up, interpolated bilinearly. Traced pixels keep
+their values exactly. It runs
 inside the budget, in float32, on Dr.Jit. Capped (as ``fill`` and the
 filter's holes use it), it spreads each traced pixel as if no brighter than
 the upper quartile of them: under relMSE a hole made too bright costs
@@ -62,8 +63,8 @@ def pull_push(image: np.ndarray, weights: np.ndarray, capped: bool = False) -> n
     h, w, c = image.shape
     source = mi.Float(np.ascontiguousarray(image, np.float32).ravel())
     weight = mi.Float(np.ascontiguousarray(weights, np.float32).ravel())
-    cap = dr.opaque(mi.Float, _cap(image, covered)) if capped else None
-    levels = _levels(h, w)
+    cap = dr.opaque(mi.Float, cap_luminance(image, covered)) if capped else None
+    levels = pyramid_levels(h, w)
     # Pull: each level holds C planes of colour times weight (the weights
     # summed and clamped to 1), then the weight, so that each push is one
     # multiply-add. Levels go up to 1x1: a level whose cells all have
@@ -82,7 +83,7 @@ def pull_push(image: np.ndarray, weights: np.ndarray, capped: bool = False) -> n
 
 
 @dataclass(frozen=True)
-class _Level:
+class Level:
     """A level of the pyramid (the film, then each half of the one below,
     rounded up, to 1x1): its size, and that size as the kernels read it,
     opaque (as literals, every film size would compile kernels of its own)."""
@@ -104,21 +105,35 @@ class _Level:
         return y, index - y * self.opaque_width
 
 
+def pixel_grid(height: int, width: int) -> Level:
+    """A film's size as kernels read it (:class:`Level`: opaque sizes, and
+    a pixel's row and column by a float64 multiply)."""
+    return pyramid_levels(height, width)[0]
+
+
+def pack4(v: mi.Vector4f, pixel: mi.Int32) -> mi.Float:
+    """A Vector4f as a flat array, four floats a pixel: a kernel then reads
+    a pixel's four with one packet gather."""
+    out = dr.empty(mi.Float, 4 * dr.width(pixel))
+    dr.scatter(out, v, mi.UInt32(pixel))
+    return out
+
+
 @functools.lru_cache(maxsize=16)
-def _levels(height: int, width: int) -> tuple:
+def pyramid_levels(height: int, width: int) -> tuple:
     """The levels of a film's pyramid, made once per film size: each opaque
     value is a transfer of its own, which every fill would pay otherwise
     (about 60 a fill at 512x512)."""
     sizes = [(height, width)]
     while max(sizes[-1]) > 1:
         sizes.append(((sizes[-1][0] + 1) // 2, (sizes[-1][1] + 1) // 2))
-    levels = tuple(_Level(h, w, dr.opaque(mi.Int32, h), dr.opaque(mi.Int32, w),
+    levels = tuple(Level(h, w, dr.opaque(mi.Int32, h), dr.opaque(mi.Int32, w),
                           dr.opaque(mi.Float64, 1 / w)) for h, w in sizes)
     dr.eval(levels)
     return levels
 
 
-def _children(cell: mi.Int32, fine: _Level, coarse: _Level):
+def children(cell: mi.Int32, fine: Level, coarse: Level):
     """The flat indices in ``fine`` of the 2x2 pixels under each ``cell`` of
     ``coarse``, the level above it, and which of them exist."""
     cy, cx = coarse.position(cell)
@@ -136,12 +151,12 @@ def _clamped(sums: list) -> list:
     return [plane * scale for plane in sums[:-1]] + [clamped]
 
 
-def _pull_traced(source, weight, channels: int, cap, fine: _Level, coarse: _Level) -> list:
+def _pull_traced(source, weight, channels: int, cap, fine: Level, coarse: Level) -> list:
     """The first pull, from the film itself (``source``: H x W x C flat;
     each pixel with ``weight`` counts one), capped at ``cap`` unless None."""
     cell = dr.arange(mi.Int32, coarse.pixels)
     sums = [mi.Float(0)] * (channels + 1)
-    for pixel, exists in _children(cell, fine, coarse):
+    for pixel, exists in children(cell, fine, coarse):
         traced = dr.select(dr.gather(mi.Float, weight, pixel, exists) > 0, 1.0, 0.0)
         values = [dr.gather(mi.Float, source, pixel * channels + k, exists) * traced
                   for k in range(channels)]
@@ -155,47 +170,64 @@ def _pull_traced(source, weight, channels: int, cap, fine: _Level, coarse: _Leve
     return level
 
 
-def _pull(planes: list, fine: _Level, coarse: _Level) -> list:
+def _pull(planes: list, fine: Level, coarse: Level) -> list:
     """One pull step: 2x2 sums of the ``planes`` of ``fine``."""
     cell = dr.arange(mi.Int32, coarse.pixels)
     sums = [mi.Float(0)] * len(planes)
-    for pixel, exists in _children(cell, fine, coarse):
+    for pixel, exists in children(cell, fine, coarse):
         sums = [total + dr.gather(mi.Float, plane, pixel, exists)
                 for total, plane in zip(sums, planes)]
     return _clamped(sums)
 
 
-def _parent(pixel: mi.Int32, fine: _Level, coarse: _Level) -> mi.Int32:
-    """The cell of ``coarse`` above each ``pixel`` of ``fine``."""
+def _parents(pixel: mi.Int32, fine: Level, coarse: Level) -> list:
+    """The four cells of ``coarse`` around each ``pixel`` of ``fine`` and
+    their bilinear weights: a coarse cell's centre lies between its 2x2
+    pixels, so a pixel takes 3/4 of the cell above it and 1/4 of the next
+    one towards it, in each direction (the same cell at the border). A push
+    from the cell above alone paints each hole with its block's colour:
+    the fill of a sparse film then scores worse by a third (``teapot.nff``
+    at 20 ms, 5% of the pixels traced: relMSE 0.074 against 0.049)."""
     y, x = fine.position(pixel)
-    return (y >> 1) * coarse.opaque_width + (x >> 1)
+    cy, cx = y >> 1, x >> 1
+    ny = dr.clip(cy + 2 * (y & 1) - 1, 0, coarse.opaque_height - 1)
+    nx = dr.clip(cx + 2 * (x & 1) - 1, 0, coarse.opaque_width - 1)
+    return [(row * coarse.opaque_width + column, wy * wx)
+            for row, wy in ((cy, 0.75), (ny, 0.25)) for column, wx in ((cx, 0.75), (nx, 0.25))]
 
 
-def _push(color: list, planes: list, fine: _Level, coarse: _Level) -> list:
+def _upsampled(plane: mi.Float, parents: list, active=True) -> mi.Float:
+    """``plane`` of the coarse level at the fine pixels of ``parents``."""
+    return sum(weight * dr.gather(mi.Float, plane, cell, active) for cell, weight in parents)
+
+
+def _push(color: list, planes: list, fine: Level, coarse: Level) -> list:
     """One push step, onto ``fine`` (``planes``: its pulled ones): the
-    colour of ``coarse`` where it lacks weight."""
+    colour of ``coarse``, interpolated, where it lacks weight."""
     pixel = dr.arange(mi.Int32, fine.pixels)
-    parent = _parent(pixel, fine, coarse)
+    parents = _parents(pixel, fine, coarse)
     missing = 1 - dr.gather(mi.Float, planes[-1], pixel)
-    return [dr.fma(dr.gather(mi.Float, plane, parent), missing,
-                   dr.gather(mi.Float, weighted, pixel))
+    return [dr.fma(_upsampled(plane, parents), missing, dr.gather(mi.Float, weighted, pixel))
             for plane, weighted in zip(color, planes)]
 
 
-def _push_traced(color: list, source, weight, fine: _Level, coarse: _Level) -> mi.Float:
+def _push_traced(color: list, source, weight, fine: Level, coarse: Level) -> mi.Float:
     """The last push, onto the film (H x W x C flat, a lane a value):
     traced pixels keep their value exactly, the others take the colour of
-    the cell above them, of their channel."""
+    the cells above them, of their channel (read from the planes laid out
+    as the film is: four gathers a lane, where one a plane and channel took
+    three times as long)."""
     channels = len(color)
+    cell = dr.arange(mi.Int32, coarse.pixels)
+    above = dr.empty(mi.Float, coarse.pixels * channels)
+    for k, plane in enumerate(color):
+        dr.scatter(above, plane, cell * channels + k)
     index = dr.arange(mi.Int32, fine.pixels * channels)
     pixel = index // channels           # (a literal divisor: a multiply and shifts)
     channel = index - pixel * channels
-    parent = _parent(pixel, fine, coarse)
-    above = mi.Float(0)
-    for k, plane in enumerate(color):
-        ours = channel == k
-        above = dr.select(ours, dr.gather(mi.Float, plane, parent, ours), above)
-    filled = dr.select(dr.gather(mi.Float, weight, pixel) > 0, source, above)
+    pushed = sum(weight_ * dr.gather(mi.Float, above, parent * channels + channel)
+                 for parent, weight_ in _parents(pixel, fine, coarse))
+    filled = dr.select(dr.gather(mi.Float, weight, pixel) > 0, source, pushed)
     dr.eval(filled)
     return filled
 
@@ -219,12 +251,13 @@ FILL_CAP_QUANTILE = 0.75
 FILL_CAP_SAMPLE = 1 << 14
 
 
-def _cap(image: np.ndarray, covered: np.ndarray) -> float:
-    """The FILL_CAP_QUANTILE of the luminance of the traced pixels of
-    ``image`` (H x W x C; ``covered``: which), from at most about
-    FILL_CAP_SAMPLE of them."""
+def cap_luminance(image: np.ndarray, covered: np.ndarray,
+                  quantile: float = FILL_CAP_QUANTILE) -> float:
+    """The ``quantile`` of the luminance of the traced pixels of ``image``
+    (H x W x C; ``covered``: which), from at most about FILL_CAP_SAMPLE of
+    them."""
     traced = np.flatnonzero(covered)
     sample = traced[::max(1, traced.size // FILL_CAP_SAMPLE)]
     luminance = image.reshape(-1, image.shape[-1])[sample, :3] @ LUMINANCE
-    k = int(FILL_CAP_QUANTILE * (luminance.size - 1))
+    k = int(quantile * (luminance.size - 1))
     return max(float(np.partition(luminance, k)[k]), 0.0)
