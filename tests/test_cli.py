@@ -38,6 +38,18 @@ def test_reconstruct_option_reaches_the_render(tmp_path):
     assert json.loads(report.read_text())["reconstruction"] == "filter"
 
 
+def test_every_reconstruction_is_offered():
+    """The command line lists its choices without importing the renderer:
+    they must be the methods reconstruction knows."""
+    import argparse
+    from timebound import reconstruct
+    from timebound.cli import _add_render_options
+    parser = argparse.ArgumentParser()
+    _add_render_options(parser)
+    action = next(a for a in parser._actions if a.dest == "reconstruct")
+    assert tuple(action.choices) == reconstruct.METHODS
+
+
 def test_bad_input_is_an_error_message_not_a_traceback(tmp_path):
     run = subprocess.run([sys.executable, "-m", "timebound", "render", "missing.xml"],
                          capture_output=True, text=True)

@@ -156,9 +156,9 @@ def test_auto_under_a_deadline_reconstructs_a_noisy_image():
 def test_reconstruct_option_is_validated_everywhere():
     scene = plane_scene()
     with pytest.raises(ValueError, match="reconstruct: expected one of auto, none"):
-        timebound.render(scene, spp=1, reconstruct="blur")
+        timebound.render(scene, spp=1, reconstruct="sharpen")
     with pytest.raises(RuntimeError, match="reconstruct: expected one of"):
-        mi.load_dict({"type": "timebound", "reconstruct": "blur"})
+        mi.load_dict({"type": "timebound", "reconstruct": "sharpen"})
     integrator = mi.load_dict({"type": "timebound", "reconstruct": "none"})
     assert integrator.options.reconstruct == "none"
 
@@ -211,21 +211,22 @@ def test_each_film_size_has_its_own_reconstruction_cost_model():
 
 
 def test_warm_up_measures_the_guided_methods_at_the_films_size():
-    """auto plans from the filter's and OIDN's models of this film's size:
-    warm-up measures both there, whichever auto then picks, what the
-    filter gains on the scene, and the time of filling the holes of a film
-    cut short (a prior too low would keep the fill from ever running, so
-    from ever being measured)."""
+    """auto plans from the filter's, OIDN's and the blur's models of this
+    film's size: warm-up measures each there, whichever auto then picks,
+    what the filter and the blur gain on the scene, and the time of filling
+    the holes of a film cut short (a prior too low would keep the fill from
+    ever running, so from ever being measured)."""
     from timebound import gain
     res = 56                                       # (a size no other test renders)
     scene = plane_scene(res=res)
     try:
         timebound.warmup(scene)
         methods = ("filter", "oidn") if reconstruct.oidn_available() else ("filter",)
-        for method in methods + ("filter-level", "fill"):
+        for method in methods + ("filter-level", "fill", "blur"):
             assert cost(id(scene), method, res * res).samples >= 1, method
         measured = gain.measured(id(scene))
         assert len(measured) == reconstruct.LEVELS and all(g >= 0 for g in measured)
+        assert gain.measured_blur(id(scene)) is not None
     finally:
         forget(id(scene))
         gain.forget(id(scene))

@@ -181,8 +181,8 @@ def render(scene, budget: float | None = None, spp: int | None = None, seed: int
 def warmup(scene, **options) -> Report:
     """Compile the kernels a render of ``scene`` with these options will use,
     fault in the pool's memory and calibrate the cost model, so that the next
-    render is warm; for ``auto`` also measure what the filter gains on the
-    scene (:mod:`timebound.gain`). Takes a few renders' time: about 2 s for
+    render is warm; for ``auto`` also measure what the filter and the blur
+    gain on the scene (:mod:`timebound.gain`). Takes a few renders' time: about 2 s for
     the 128x128 Cornell box and ``two-spheres.xml`` on 2 cores, kernels
     cached."""
     scene = load(scene)
@@ -249,6 +249,12 @@ def warmup(scene, **options) -> Report:
                 t = time.perf_counter()
                 reconstruct.reconstruct("fill", half.raw, weights, None)
                 fill.update(pixels, time.perf_counter() - t)
+    if options.get("reconstruct", "auto") in ("auto", "blur"):
+        # The blur's model, on whole passes (its taps on the film itself)
+        # and on half of one (its blur on a level of the pyramid), each
+        # twice: a first call compiles where the gain was not measured.
+        for budget in (None, None, half_pass("paths", "blur"), half_pass("paths", "blur")):
+            render(scene, spp=spp, budget=budget, **{**options, "reconstruct": "blur"})
     if options.get("reconstruct", "auto") in ("auto", "filter"):
         # A filter on a first pass cut short also fills the holes it leaves,
         # a step with a model of its own (per film size) that films with

@@ -313,6 +313,7 @@ ERROR_METHODS = {
     "auto": {},
     "none": {"reconstruct": "none"},
     "filter": {"reconstruct": "filter"},
+    "blur": {"reconstruct": "blur"},
     "oidn": {"reconstruct": "oidn"},
     "weight": {"policy": "weight", "reconstruct": "fill"},
     "adaptive": {"policy": "adaptive", "reconstruct": "fill"},
@@ -408,7 +409,7 @@ def error(rounds: int, reps: int, progress=print, ref_spp: int = 512) -> str:
     rule = "|---|---|" + "---|" * (len(methods) + 4)
     lines = [f"Scenes {scenes}; "
              f"each method in its own process after its warm-up; {max(1, reps)} seeds; "
-             f"reference: Mitsuba `path`, {ref_spp} spp. `auto`, `none`, `filter`, `oidn`: "
+             f"reference: Mitsuba `path`, {ref_spp} spp. `auto`, `none`, `filter`, `blur`, `oidn`: "
              f"the default policy with each `reconstruct`; `weight`, `adaptive`, `scanline`, "
              f"`random`: "
              f"those policies, holes filled only. Median relMSE (lower is better); the "

@@ -32,7 +32,7 @@ def _add_render_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--shadows", default=None, choices=["deferred", "immediate"])
     p.add_argument("--max-depth", type=int, default=None)
     p.add_argument("--reconstruct", default=None,
-                   choices=["auto", "none", "fill", "filter", "oidn"],
+                   choices=["auto", "none", "fill", "blur", "filter", "oidn"],
                    help="how the samples become the image (default: auto)")
     p.add_argument("--style", default=None, choices=["path", "whitted"],
                    help="path (default: what Mitsuba's path converges to) or whitted "

@@ -158,6 +158,12 @@ def default_filter_holes_cost() -> LinearCost:
     return LinearCost(fixed=1e-3, per_lane=1.2e-7)
 
 
+def default_blur_cost() -> LinearCost:
+    # Per pixel: the blur of timebound.blur, about 5 ms at 512x512 on 2
+    # cores (renders of teapot.nff at 50 ms: 5.1-5.3 ms).
+    return LinearCost(fixed=1e-3, per_lane=2.5e-8)
+
+
 def default_oidn_cost() -> LinearCost:
     # Per pixel: OIDN's "fast" quality on 2 cores (about 45 ms at 256x256).
     return LinearCost(fixed=5e-4, per_lane=7e-7)

@@ -1,4 +1,5 @@
-"""What the filter gains on one scene, measured without a reference.
+"""What the filter and the blur gain on one scene, measured without a
+reference.
 
 ``auto`` weighs the filter against the samples its time would trace by the
 share of ``fill``'s error it leaves (:func:`timebound.reconstruct.filter_gain`).
@@ -17,9 +18,18 @@ image squared plus 0.01, with the third film z standing for the image (one
 level of the filter on it): weights from x or y would not be independent of
 their noise (a firefly in y would lower its own weight), and on
 ``env-lit.xml`` that made the share 0.48 where it is 0.045.
+
+The blur (:mod:`timebound.blur`) is measured the same way, at each of its
+widths, on the films as they are and on a quarter of their pixels (those
+a pass cut short would trace first): there its share is of the error of
+``fill`` from the same pixels, whose own error against the reference is
+d(fill(x), y) less the noise of y.
 """
 
 from __future__ import annotations
+
+import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -29,8 +39,32 @@ CALIBRATION_SPP = 1
 #: Films that measure the gain: two compared, one for the weights.
 CALIBRATION_FILMS = 3
 
+#: The samples a pixel of the sparse films that measure the blur.
+SPARSE_SPP = 0.25
+
 #: The gain measured on each scene, per number of levels (1 to LEVELS).
 _measured: dict = {}
+#: The blur's, as a BlurGain.
+_measured_blur: dict = {}
+
+
+@dataclass(frozen=True)
+class BlurGain:
+    """The blur's width measured best on a scene (in sample spacings), and
+    the share of ``fill``'s error it leaves there on films of SPARSE_SPP
+    samples a pixel and of one."""
+
+    spacing: float
+    sparse: float
+    dense: float
+
+    def at(self, samples_per_pixel: float) -> float:
+        """The share on a film of ``samples_per_pixel``: between the two
+        measured, in proportion to the logarithm of the samples a pixel."""
+        share = (math.log(max(samples_per_pixel, 1e-9)) - math.log(SPARSE_SPP)) / -math.log(
+            SPARSE_SPP)
+        share = min(1.0, max(0.0, share))
+        return self.sparse + (self.dense - self.sparse) * share
 
 
 def noise2noise_gain(filtered: np.ndarray, noisy: np.ndarray, independent: np.ndarray,
@@ -63,7 +97,8 @@ def calibrate(scene_key, films: list, kernel: np.ndarray | None = None) -> tuple
     """Measure the filter's gain on a scene from CALIBRATION_FILMS renders
     (:class:`timebound.api.Result`, ``reconstruct='filter'``, dense, seeds
     independent), at every number of levels (each film of the pair filtered,
-    against the other; the mean of both), and keep it for ``scene_key``."""
+    against the other; the mean of both), and keep it for ``scene_key``; the
+    blur's too (:func:`calibrate_blur`)."""
     from . import reconstruct
 
     def filtering(film):
@@ -75,6 +110,7 @@ def calibrate(scene_key, films: list, kernel: np.ndarray | None = None) -> tuple
     x, y, z = films
     filter_x, filter_y = filtering(x), filtering(y)
     image = np.maximum(filtering(z)(1), 0.0)
+    calibrate_blur(scene_key, films, image)
     rgb_x, rgb_y = x.raw[..., :3], y.raw[..., :3]
     gains = [0.5 * (noise2noise_gain(filter_x(levels), rgb_x, rgb_y, image)
                     + noise2noise_gain(filter_y(levels), rgb_y, rgb_x, image))
@@ -83,11 +119,60 @@ def calibrate(scene_key, films: list, kernel: np.ndarray | None = None) -> tuple
     return _measured[scene_key]
 
 
+def calibrate_blur(scene_key, films: list, image: np.ndarray) -> BlurGain:
+    """Measure the blur's gain on a scene from CALIBRATION_FILMS renders (as
+    :func:`calibrate` takes them; ``image``: the third filtered, which
+    stands for the reference in the weights) at each of its widths, on the
+    first two films and on SPARSE_SPP of their pixels, and keep, for
+    ``scene_key``, the width whose larger share of the two is least. (The
+    blur cannot stand for the reference: it caps the light sources, which
+    then weigh as if dim, and the blur's error there as if large.)"""
+    from . import blur
+    from .film import pull_push
+    from .policies import scrambled_zorder
+    x, y, _ = films
+    height, width = x.coverage.shape
+    # The pixels a pass cut short at SPARSE_SPP traces (the Z-order's first).
+    kept = np.zeros(height * width, np.float32)
+    kept[scrambled_zorder(width, height, 0)[:int(SPARSE_SPP * height * width)]] = 1.0
+    kept = kept.reshape(height, width)
+    weight = 1.0 / (np.square(image) + 0.01)
+
+    def distance(a, b):
+        return float(np.mean(weight * np.square(a - b)))
+
+    def shares(film, other):
+        """The blur's shares of error at each width, from ``film`` against
+        ``other``, on the sparse film and on the whole one."""
+        rgb, weights, target = film.raw[..., :3], film.coverage.astype(np.float32), other.raw[..., :3]
+        noise = 0.5 * distance(rgb, target)     # of one film
+        sparse_weights = weights * kept
+        sparse = rgb * sparse_weights[..., None]
+        fill_error = distance(pull_push(sparse, sparse_weights, capped=True), target) - noise
+        if noise <= 0.0 or fill_error <= 0.0:
+            return [(1.0, 1.0)] * len(blur.SPACINGS)
+        return [(max(0.0, distance(blur.blur(sparse, sparse_weights, SPARSE_SPP, spacing), target)
+                      - noise) / fill_error,
+                 max(0.0, distance(blur.blur(rgb, weights, 1.0, spacing), target) / noise - 1.0))
+                for spacing in blur.SPACINGS]
+
+    measured = [BlurGain(spacing, 0.5 * (a[0] + b[0]), 0.5 * (a[1] + b[1]))
+                for spacing, a, b in zip(blur.SPACINGS, shares(x, y), shares(y, x))]
+    _measured_blur[scene_key] = min(measured, key=lambda g: max(g.sparse, g.dense))
+    return _measured_blur[scene_key]
+
+
 def measured(scene_key) -> tuple | None:
     """The filter's gain measured on the scene, per number of levels; None
     where it was not (the scene was not warmed up for ``auto``)."""
     return _measured.get(scene_key)
 
 
+def measured_blur(scene_key) -> BlurGain | None:
+    """The blur's gain measured on the scene; None where it was not."""
+    return _measured_blur.get(scene_key)
+
+
 def forget(scene_key) -> None:
     _measured.pop(scene_key, None)
+    _measured_blur.pop(scene_key, None)

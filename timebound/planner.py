@@ -18,7 +18,8 @@ import math
 from dataclasses import dataclass
 
 from .costmodel import (LinearCost, default_develop_cost, default_filter_cost,
-                        default_filter_holes_cost, default_filter_level_cost, default_oidn_cost,
+                        default_blur_cost, default_filter_holes_cost, default_filter_level_cost,
+                        default_oidn_cost,
                         default_fill_cost, default_path_cost, default_wave_cost)
 
 #: Smallest wave worth launching under a deadline.
@@ -47,7 +48,8 @@ _costs: dict[tuple, LinearCost] = {}
 #: learns mostly its part per pixel: shared by every size, renders of a
 #: 512x512 film moved the prediction for a 128x128 one from 3.7 to 2.2 ms.)
 _SCENE_FREE = {"filter": default_filter_cost, "filter-level": default_filter_level_cost,
-               "filter-holes": default_filter_holes_cost, "oidn": default_oidn_cost}
+               "filter-holes": default_filter_holes_cost, "oidn": default_oidn_cost,
+               "blur": default_blur_cost}
 
 
 def film_key(pixels: int) -> tuple:
@@ -116,11 +118,12 @@ class Planner:
         # with costs of their own.
         self._suffix = "+" + features if features else ""
         self.paths = self.cost("paths")
-        # Pull-push fills holes for every method but "none"; the guided
-        # methods (filter, OIDN) planned run after it, at every render, the
-        # filter less the levels planned left out.
+        # Pull-push fills holes for every method but "none" and the blur
+        # (which fills them itself); the guided methods (filter, OIDN) and
+        # the blur planned run after it, at every render, the filter less
+        # the levels planned left out.
         methods = (reconstruction,) if isinstance(reconstruction, str) else tuple(reconstruction)
-        self.fill = cost(scene_key, "fill") if methods != ("none",) else None
+        self.fill = cost(scene_key, "fill") if methods not in (("none",), ("blur",)) else None
         self.guided = [self.cost(m).less(self.cost("filter-level"), filter_levels_left_out)
                        if m == "filter" else self.cost(m) for m in methods if m in _SCENE_FREE]
         self.fills_holes = "filter" in methods

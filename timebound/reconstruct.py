@@ -7,6 +7,10 @@ raw estimate is rarely the best answer. Methods, in order of cost:
 * ``fill``: untraced pixels filled from their neighbours (pull-push, each
   traced pixel spread as if no brighter than the upper quartile of them);
   traced pixels keep their estimate: the unbiased image;
+* ``blur``: a Gaussian blur as wide as the spacing of the samples
+  (:mod:`timebound.blur`), which fills the holes and removes noise at
+  once, and narrows as the samples accumulate: for films of a sample a
+  pixel or fewer;
 * ``filter``: an edge-avoiding a-trous wavelet filter (Dammertz et al. 2010,
   with the variance-guided luminance weight of Schied et al.'s SVGF), in
   Dr.Jit, guided by the camera rays' albedo, normal and distance, its
@@ -35,9 +39,10 @@ import drjit as dr
 import mitsuba as mi
 import numpy as np
 
-from .film import pull_push
+from . import blur
+from .film import pack4, pull_push
 
-METHODS = ("auto", "none", "fill", "filter", "oidn")
+METHODS = ("auto", "none", "fill", "blur", "filter", "oidn")
 #: Methods that read the per-pixel features and moments.
 GUIDED = ("filter", "oidn")
 #: ``auto`` plans OIDN only when its predicted cost is at most this share of
@@ -93,6 +98,12 @@ NOISE_FLOOR = 2e-4
 MAX_CHANGE = 1.8
 #: Albedo below this is not divided out (it would amplify the noise).
 MIN_ALBEDO = 0.02
+#: ``auto`` plans the blur only on scenes where warm-up measured it
+#: (:func:`timebound.gain.calibrate_blur`, at a quarter of a sample a pixel
+#: and at one), and only where the budget is predicted to trace at most
+#: this many samples a pixel: beyond, its share was not measured, and the
+#: guided methods know the noise of each pixel, which the blur does not.
+BLUR_MAX_SPP = 2.0
 
 
 @dataclass
@@ -126,14 +137,17 @@ def oidn_available() -> bool:
 
 
 def plan(requested: str, budget: float | None, pixels: int, costs,
-         measured_gain: tuple | None = None) -> tuple[str, str, int]:
+         measured_gain: tuple | None = None, measured_blur=None) -> tuple[str, str, int]:
     """The method a render prepares for, why, and the filter's levels.
     ``costs(kind)`` gives the cost model of a method (seconds against
     pixels) or of a wave of whole paths (seconds against camera samples);
     ``measured_gain``: the filter's gain measured on the scene, per number
-    of levels (:func:`timebound.gain.measured`). Where the whole filter does
-    not fit, ``auto`` plans the most levels of it that do (each lowers the
-    error: see LEVELS)."""
+    of levels (:func:`timebound.gain.measured`); ``measured_blur``: the
+    blur's (:func:`timebound.gain.measured_blur`). Where the whole filter
+    does not fit, ``auto`` plans the most levels of it that do (each lowers
+    the error: see LEVELS); the blur, where its expected error is lower
+    than the filter's or fill's (each a share of fill's error from the
+    samples its time leaves, over those samples)."""
     if requested != "auto":
         if requested == "oidn" and not oidn_available():
             raise ValueError("reconstruct: 'oidn' needs the pyoidn package "
@@ -181,17 +195,59 @@ def plan(requested: str, budget: float | None, pixels: int, costs,
                     f"{with_levels} it leaves up to {gain:.2f} of fill's error from the "
                     f"same samples{measured_on}")
         return None
+    blur = _blur_plan(budget, pixels, costs, measured_blur)
     for levels in range(LEVELS, 0, -1):
         filter_cost = shortened_filter(costs, levels).reserve(pixels)
-        why = refusal(levels, filter_cost, samples_after(filter_cost, holes="filter-holes"))
+        samples = samples_after(filter_cost, holes="filter-holes")
+        why = refusal(levels, filter_cost, samples)
         if why is None:
+            gain = filter_gain(levels, samples / pixels, measured_gain)
+            if blur is not None and blur.share / blur.samples < gain / samples:
+                return "blur", (f"{blur.why(f'the filter {gain:.2f} of it from {samples}')}; "
+                                f"{why_not}"), LEVELS
             of_levels = "" if levels == LEVELS else f" with {levels} of {LEVELS} levels"
             return "filter", (f"the filter's predicted {filter_cost * 1e3:.1f} ms{of_levels} fit "
                               f"{FILTER_SHARE:.0%} of the budget, for up to "
                               f"{filter_gain(levels, 1.0, measured_gain):.2f} of fill's error"
                               f"{measured_on}; {why_not}"), levels
+    if blur is not None and blur.share / blur.samples < 1.0 / max(fill_samples, 1):
+        return "blur", (f"{blur.why(f'fill all of it from {fill_samples}')}; {why}; "
+                        f"{why_not}"), LEVELS
     # (The last level tried is the cheapest: why even that one was refused.)
     return "fill", f"{why}; {why_not}", LEVELS
+
+
+@dataclass
+class _BlurPlan:
+    """The blur as a candidate of ``auto``: its reserved seconds, the camera
+    samples the rest of the budget traces, and the share of fill's error it
+    is expected to leave on them."""
+
+    cost: float
+    samples: int
+    share: float
+
+    def why(self, against: str) -> str:
+        return (f"the blur's predicted {self.cost * 1e3:.1f} ms leave time for {self.samples} "
+                f"samples, from which it leaves up to {self.share:.2f} of fill's error (as "
+                f"measured on this scene), against {against}")
+
+
+def _blur_plan(budget: float, pixels: int, costs, measured) -> _BlurPlan | None:
+    """The blur, where it was measured on the scene, fits FILTER_SHARE of
+    the budget and leaves at most BLUR_MAX_SPP samples a pixel; else None.
+    Its share is GAIN_MARGIN times the one measured at the film's samples a
+    pixel (:meth:`timebound.gain.BlurGain.at`)."""
+    if measured is None:
+        return None
+    cost = costs("blur").reserve(pixels)
+    if cost > FILTER_SHARE * budget:
+        return None
+    samples = costs("paths").lanes_within(budget - cost)
+    if samples <= 0 or samples > BLUR_MAX_SPP * pixels:
+        return None
+    share = min(1.0, max(GAIN_FLOOR, GAIN_MARGIN * measured.at(samples / pixels)))
+    return _BlurPlan(cost, samples, share)
 
 
 def filter_gain(levels: int, spp: float, measured: tuple | None = None) -> float:
@@ -225,7 +281,7 @@ def film_kernel(rfilter) -> np.ndarray | None:
     return (taps / taps.sum()).astype(np.float32)
 
 
-def blur(image: np.ndarray, kernel: np.ndarray | None) -> np.ndarray:
+def convolve(image: np.ndarray, kernel: np.ndarray | None) -> np.ndarray:
     """A separable convolution of H x W x C by ``kernel`` (edges clamped)."""
     if kernel is None:
         return image
@@ -243,13 +299,18 @@ def blur(image: np.ndarray, kernel: np.ndarray | None) -> np.ndarray:
 def reconstruct(method: str, tensor: np.ndarray, weights: np.ndarray,
                 guides: "Guides | None", kernel: np.ndarray | None = None,
                 levels: int | None = None, times: dict | None = None,
-                stop_at: float | None = None) -> tuple[np.ndarray, float, int | None]:
+                stop_at: float | None = None, samples_per_pixel: float = 1.0,
+                blur_spacing: float = blur.DEFAULT_SPACING
+                ) -> tuple[np.ndarray, float, int | None]:
     """Apply ``method`` to a developed film (H x W x C, C >= 3; ``weights``:
     the film's sample weight per pixel; ``kernel``: :func:`film_kernel`;
     ``levels``: the filter's, LEVELS unless given; ``stop_at``: see
-    :func:`atrous`). Channels beyond RGB are filled. Returns the image, how
-    far it moved the pixels with samples (:func:`relative_change`; 0 for the
-    unbiased methods, which keep them) and the filter's levels run (None
+    :func:`atrous`; ``samples_per_pixel``, ``blur_spacing``: the camera
+    samples the film holds, and the blur's width in their spacings, for
+    the blur). Channels beyond RGB are filled. Returns the image, how
+    far it moved the pixels with samples (:func:`relative_change`; 0 for
+    the methods ``auto`` does not check: fill, which keeps them, and the
+    blur) and the filter's levels run (None
     for the other methods). The filter records the seconds of one of its
     levels in ``times``, under ``"filter-level"``."""
     covered = weights > 0
@@ -257,6 +318,8 @@ def reconstruct(method: str, tensor: np.ndarray, weights: np.ndarray,
         return tensor, 0.0, None
     if method == "fill":
         return pull_push(tensor, weights, capped=True), 0.0, None
+    if method == "blur":
+        return blur.blur(tensor, weights, samples_per_pixel, blur_spacing), 0.0, None
     levels_run = None
     if method == "filter":
         rgb, reached, per_level, levels_run = atrous(guides, LEVELS if levels is None else levels,
@@ -264,7 +327,7 @@ def reconstruct(method: str, tensor: np.ndarray, weights: np.ndarray,
         if times is not None:
             times["filter-level"] = per_level
     elif method == "oidn":
-        rgb, reached = guides.flat(blur(denoise_oidn(guides), kernel)), None
+        rgb, reached = guides.flat(convolve(denoise_oidn(guides), kernel)), None
     else:
         raise ValueError(f"reconstruct: expected one of {', '.join(METHODS)}, got {method!r}")
     # Settled on the device: the holes are filled from settled pixels, and
@@ -457,20 +520,13 @@ def _prepare(color, primary, moments, width, height, film_share):
     irradiance = color / demod
     # Only pixels with samples of their own take part: where the film has
     # weight from a neighbour's sample only, its value is not demodulated.
-    color4 = _pack(mi.Vector4f(irradiance.x, irradiance.y, irradiance.z,
+    color4 = pack4(mi.Vector4f(irradiance.x, irradiance.y, irradiance.z,
                                dr.select(has, var_mean / (y_demod * y_demod), HOLE)), idx)
-    guide4 = _pack(mi.Vector4f(normal.x, normal.y, normal.z, distance), idx)
+    guide4 = pack4(mi.Vector4f(normal.x, normal.y, normal.z, distance), idx)
     # How far a guided result may take a well-sampled pixel's luminance.
     reach = dr.select(samples >= TRUSTED_SAMPLES,
                       TRUSTED_REACH * dr.sqrt(film_share * var_mean), dr.inf)
     return color4, guide4, demod, normal, mean, noise, reach
-
-
-def _pack(v: mi.Vector4f, idx: mi.Int32) -> mi.Float:
-    """A Vector4f as a flat array, four floats per pixel."""
-    out = dr.empty(mi.Float, 4 * dr.width(idx))
-    dr.scatter(out, v, mi.UInt32(idx))
-    return out
 
 
 # ---- The a-trous filter -------------------------------------------------
@@ -631,7 +687,7 @@ def _atrous_step(c4, guide4, width, height, step):
             sum_v += wt * wt * dr.maximum(c_q.w, 0.0)
     inv = dr.rcp(sum_w)
     out = mi.Vector4f(sum_c.x * inv, sum_c.y * inv, sum_c.z * inv, sum_v * inv * inv)
-    return _pack(dr.select(p.w != HOLE, out, p), idx)
+    return pack4(dr.select(p.w != HOLE, out, p), idx)
 
 
 # ---- Open Image Denoise ---------------------------------------------------
@@ -662,7 +718,8 @@ def fallbacks(requested: str, planned: str) -> tuple[str, ...]:
 
 def finish(requested: str, planned: str, reason: str, tensor: np.ndarray, weights: np.ndarray,
            stats, time_left: float, costs, kernel=None,
-           levels: int = LEVELS, pace: float = 1.0) -> tuple[np.ndarray, Reconstruction]:
+           levels: int = LEVELS, pace: float = 1.0, samples_per_pixel: float = 1.0,
+           blur_spacing: float = blur.DEFAULT_SPACING) -> tuple[np.ndarray, Reconstruction]:
     """Reconstruct the developed film with the planned method, where it
     still fits the time left (the filter with its planned ``levels``, or
     fewer where only those fit; else the unbiased estimate). For ``auto``,
@@ -674,7 +731,9 @@ def finish(requested: str, planned: str, reason: str, tensor: np.ndarray, weight
     Without one, the unbiased estimate (``fill``). ``pace``: how many times
     their models' time this render's waves took (at least 1): on a machine
     whose cores are shared, the steps after them are as slow, so what still
-    fits is judged at that pace. Returns the image and what was done."""
+    fits is judged at that pace. ``samples_per_pixel``, ``blur_spacing``:
+    the blur's (see :func:`reconstruct`). Returns the image and what was
+    done."""
     t0 = time.perf_counter()
     guides = Guides(tensor[..., :3], stats, kernel) if stats is not None else None
     estimate = guides.estimated_relmse() if guides is not None else None
@@ -702,7 +761,7 @@ def finish(requested: str, planned: str, reason: str, tensor: np.ndarray, weight
                     + filter_fills)
             stop_at = t0 + time_left - pace * rest
         image, change, ran = reconstruct(method, tensor, weights, guides, kernel, levels_run,
-                                         times, stop_at)
+                                         times, stop_at, samples_per_pixel, blur_spacing)
         _oidn_ready_now(method)
         seconds = time.perf_counter() - t + (t_inputs if method in GUIDED else 0.0)
         if ran in (None, LEVELS):   # (a shortened filter's time is not the whole one's)
@@ -749,6 +808,10 @@ def finish(requested: str, planned: str, reason: str, tensor: np.ndarray, weight
     cold = False
     if planned == "fill":
         return unbiased(reason)
+    if planned == "blur":
+        if pace * costs("blur").predict(weights.size) > time_left - (time.perf_counter() - t0):
+            return unbiased(f"{reason}; blur: no time left: the unbiased estimate kept")
+        return run("blur")[0], done("blur", reason)
     if planned not in GUIDED:
         return run(planned)[0], done(planned, reason)
     if requested != "auto":

@@ -1,0 +1,180 @@
+"""A blur as wide as the spacing of the samples: the cheap reconstruction
+of films of a sample a pixel or fewer.
+
+Each pixel becomes the weighted mean of the film's samples around it, by a
+Gaussian whose width is ``spacing`` times the mean distance between camera
+samples (one over the square root of the samples a pixel): a normalised
+convolution (Knutsson and Westin 1993) of the film, each pixel weighted by
+its sample weight, so that it fills holes and removes noise at once, and
+narrows as the samples accumulate (at 16 samples a pixel and ``spacing``
+1.5, a fourth of a pixel: next to none). It is biased, as any filter is,
+and knows nothing of edges; where a film holds so few samples that the
+a-trous filter's guides say little, it removes far more noise than it
+adds blur: 20 ms renders, a fill's relMSE against the blur's at
+``spacing`` 1.0, were 0.14 against 0.013 on ``env-lit.xml`` and 0.057
+against 0.015 on ``two-spheres.xml``.
+
+As the capped fill does, it spreads each pixel as if no brighter than a
+quantile of the traced pixels (BLUR_CAP_QUANTILE; each pixel keeps its
+own value in full): one bright sample spread as it is paints its
+neighbourhood; on the Cornell box at 20 ms, uncapped at ``spacing`` 1.0,
+relMSE 0.84, capped 0.024.
+
+A Gaussian wider than MAX_LEVEL_SIGMA pixels runs on a level of the
+pyramid (2x2 sums of colour times weight and of weight, as pull-push
+pulls), as narrow there as the pyramid's own blur allows, and is read back
+bilinearly: the taps a pixel reads stay under 2 x (2 RADIUS + 1), whatever
+the width. Each pass is one Dr.Jit kernel of unrolled taps, RGB and weight
+packed four floats a pixel (a tap is one packet gather): at 512x512, 2.2
+ms for both passes on two cores, where a loop over the taps took 5-6.
+"""
+
+from __future__ import annotations
+
+import math
+
+import drjit as dr
+import mitsuba as mi
+import numpy as np
+
+from .film import cap_luminance, children, pack4, pull_push, pyramid_levels
+
+#: Widths tried at warm-up, in sample spacings (:mod:`timebound.gain`
+#: keeps the one that leaves the least error on the scene), and the one
+#: used where none was measured: best or within 15% of the best on five
+#: scenes at 20-50 ms (1.0 on ``sc98.dat`` and ``two-spheres.xml``, 1.5-2.0
+#: on ``env-lit.xml`` and the Cornell box).
+SPACINGS = (1.0, 1.5, 2.0)
+DEFAULT_SPACING = 1.5
+#: Taps on each side of the centre, in a pass.
+RADIUS = 4
+#: The widest Gaussian run on the film itself, in pixels (its taps reach
+#: 2.5 standard deviations); a wider one runs on a level of the pyramid.
+MAX_LEVEL_SIGMA = RADIUS / 2.5
+#: The widest blur, in pixels (on a film of one sample in 64 pixels).
+MAX_SIGMA = 8.0
+#: Each pixel spreads as if its luminance were at most this quantile of
+#: the traced pixels'.
+BLUR_CAP_QUANTILE = 0.95
+
+
+def sigma_for(samples_per_pixel: float, spacing: float) -> float:
+    """The blur's standard deviation in pixels, on a film of this many camera
+    samples a pixel."""
+    return min(MAX_SIGMA, spacing / math.sqrt(max(samples_per_pixel, 1e-6)))
+
+
+def level_for(sigma: float) -> tuple[int, float]:
+    """The level of the pyramid a blur of ``sigma`` pixels runs on, and its
+    standard deviation there, in that level's cells: the 2x2 sums add a
+    variance of a twelfth of a cell squared (a box of a cell; read back
+    bilinearly, a smooth image gains next to none)."""
+    level = 0
+    while sigma / 2 ** level > MAX_LEVEL_SIGMA:
+        level += 1
+    if level == 0:
+        return 0, sigma
+    return level, math.sqrt(sigma ** 2 / 4 ** level - 1 / 12)
+
+
+def blur(tensor: np.ndarray, weights: np.ndarray, samples_per_pixel: float,
+         spacing: float) -> np.ndarray:
+    """The developed film (H x W x C, C >= 3; ``weights``: its sample weight
+    per pixel) blurred as the module says, on a film of ``samples_per_pixel``
+    camera samples a pixel. Channels beyond RGB, and any pixel that no
+    sample reaches, are filled by pull-push."""
+    height, width = weights.shape
+    level, sigma = level_for(sigma_for(samples_per_pixel, spacing))
+    grids = pyramid_levels(height, width)
+    film = grids[0]
+    rgb = np.ascontiguousarray(tensor[..., :3], np.float32)
+    covered = weights > 0
+    cap = cap_luminance(rgb, covered, BLUR_CAP_QUANTILE)
+    weight = mi.Float(np.ascontiguousarray(weights, np.float32).ravel())
+    colour = dr.unravel(mi.Color3f, mi.Float(rgb.ravel()))
+    capped = _capped(colour, dr.opaque(mi.Float, cap))
+    pixel = dr.arange(mi.Int32, film.pixels)
+    packed = pack4(mi.Vector4f(capped.x * weight, capped.y * weight, capped.z * weight, weight),
+                   pixel)
+    for fine, coarse in zip(grids[:level], grids[1:level + 1]):
+        packed = _halved(packed, fine, coarse)
+        dr.eval(packed)
+    grid = grids[level]
+    falloff = dr.opaque(mi.Float, 0.5 / (sigma * sigma))
+    packed = pack4(_pass(packed, grid, falloff, along_rows=True), dr.arange(mi.Int32, grid.pixels))
+    dr.eval(packed)
+    if level == 0:      # (the last pass and what follows, one kernel)
+        total = _pass(packed, grid, falloff, along_rows=False)
+    else:
+        packed = pack4(_pass(packed, grid, falloff, along_rows=False),
+                       dr.arange(mi.Int32, grid.pixels))
+        dr.eval(packed)
+        total = _read_bilinearly(packed, film, grid, dr.opaque(mi.Float, 0.5 ** level), pixel)
+    # The pixel's own value in full: the centre tap weighs 1 in both passes
+    # (on a level, its share of the cell's mass is the same), so its capped
+    # share is replaced by its value.
+    own = (colour - capped) * weight
+    reached = total.w > 0
+    scale = dr.rcp(dr.select(reached, total.w, 1.0))
+    out = dr.empty(mi.Float, 3 * film.pixels)
+    dr.scatter(out, mi.Vector3f(total.x + own.x, total.y + own.y, total.z + own.z) * scale,
+               mi.UInt32(pixel))
+    dr.eval(out, reached)
+    image = out.numpy().reshape(height, width, 3)
+    result = np.array(tensor, dtype=np.float32, copy=True)
+    result[..., :3] = image
+    if result.shape[-1] > 3 and not covered.all():
+        result[..., 3:] = pull_push(np.ascontiguousarray(tensor[..., 3:]), weights)
+    reached = np.array(reached, dtype=bool).reshape(height, width)
+    if not reached.all():
+        result[..., :3] = pull_push(result[..., :3] * reached[..., None],
+                                    reached.astype(np.float32))
+    return result
+
+
+def _capped(colour: mi.Color3f, cap: mi.Float) -> mi.Color3f:
+    luminance = mi.luminance(colour)
+    return colour * dr.minimum(1.0, cap * dr.rcp(dr.maximum(luminance, 1e-30)))
+
+
+def _halved(packed: mi.Float, fine, coarse) -> mi.Float:
+    """The next level of the pyramid: each cell the sum of its 2x2 pixels."""
+    cell = dr.arange(mi.Int32, coarse.pixels)
+    total = mi.Vector4f(0.0)
+    for pixel, exists in children(cell, fine, coarse):
+        total += dr.gather(mi.Vector4f, packed, pixel, exists)
+    return pack4(total, cell)
+
+
+def _pass(packed: mi.Float, grid, falloff: mi.Float, along_rows: bool) -> mi.Vector4f:
+    """One pass of the separable Gaussian over ``grid`` (weights
+    exp(-t^2 falloff), t from -RADIUS to RADIUS; outside the film, none)."""
+    pixel = dr.arange(mi.Int32, grid.pixels)
+    y, x = grid.position(pixel)
+    total = mi.Vector4f(0.0)
+    for t in range(-RADIUS, RADIUS + 1):
+        qy, qx = (y, x + t) if along_rows else (y + t, x)
+        inside = ((qx >= 0) & (qx < grid.opaque_width) & (qy >= 0)
+                  & (qy < grid.opaque_height))
+        tap = dr.gather(mi.Vector4f, packed, qy * grid.opaque_width + qx, inside)
+        total += (dr.exp(-float(t * t) * falloff) if t else 1.0) * tap
+    return total
+
+
+def _read_bilinearly(packed: mi.Float, film, grid, scale: mi.Float,
+                     pixel: mi.Int32) -> mi.Vector4f:
+    """The level ``grid`` (``scale``: its cells per film pixel) at the film's
+    pixels, interpolated between the centres of its cells."""
+    y, x = film.position(pixel)
+
+    def taps(position, cells):
+        at = (mi.Float(position) + 0.5) * scale - 0.5
+        low = mi.Int32(dr.floor(at))
+        share = at - mi.Float(low)
+        return ((dr.clip(low, 0, cells - 1), 1.0 - share),
+                (dr.clip(low + 1, 0, cells - 1), share))
+    total = mi.Vector4f(0.0)
+    for row, wy in taps(y, grid.opaque_height):
+        for column, wx in taps(x, grid.opaque_width):
+            total += wy * wx * dr.gather(mi.Vector4f, packed, row * grid.opaque_width + column)
+    return total
