@@ -14,7 +14,7 @@ import numpy as np
 
 from . import classic
 from .options import RenderOptions
-from . import gain, planner, reconstruct
+from . import blur, gain, planner, reconstruct
 from .film import warm_up as film_warm_up
 from .report import Report
 from .scheduler import render_scene
@@ -250,11 +250,27 @@ def warmup(scene, **options) -> Report:
                 reconstruct.reconstruct("fill", half.raw, weights, None)
                 fill.update(pixels, time.perf_counter() - t)
     if options.get("reconstruct", "auto") in ("auto", "blur"):
-        # The blur's model, on whole passes (its taps on the film itself)
-        # and on half of one (its blur on a level of the pyramid), each
-        # twice: a first call compiles where the gain was not measured.
-        for budget in (None, None, half_pass("paths", "blur"), half_pass("paths", "blur")):
-            render(scene, spp=spp, budget=budget, **{**options, "reconstruct": "blur"})
+        # The blur's model, timed here on films of the samples a pixel it
+        # is planned for: a pass, and half of one (every other pixel
+        # dropped; its blur on a level of the pyramid). (Taught by renders
+        # of many samples, on the film itself, it predicted 10 ms at
+        # 512x512 where sparse films take 4-5; by renders of half a pass,
+        # it was refused for lack of time in some and never learnt.)
+        one_pass = render(scene, spp=1, **{**options, "reconstruct": "none"})
+        measured_blur = gain.measured_blur(id(scene))
+        spacing = measured_blur.spacing if measured_blur else blur.DEFAULT_SPACING
+        weights = one_pass.coverage.astype(np.float32)
+        half = weights.copy()
+        half.reshape(-1)[::2] = 0.0
+        model = planner.cost(id(scene), "blur", pixels)
+        for samples_per_pixel, film_weights in ((1.0, weights), (0.5, half)):
+            for timed in (False, True, True):       # (a first call may compile)
+                t = time.perf_counter()
+                reconstruct.reconstruct("blur", one_pass.raw, film_weights, None,
+                                        samples_per_pixel=samples_per_pixel,
+                                        blur_spacing=spacing)
+                if timed:
+                    model.update(pixels, time.perf_counter() - t)
     if options.get("reconstruct", "auto") in ("auto", "filter"):
         # A filter on a first pass cut short also fills the holes it leaves,
         # a step with a model of its own (per film size) that films with

@@ -111,8 +111,8 @@ def blur(tensor: np.ndarray, weights: np.ndarray, samples_per_pixel: float,
         dr.eval(packed)
         total = _read_bilinearly(packed, film, grid, dr.opaque(mi.Float, 0.5 ** level), pixel)
     # The pixel's own value in full: the centre tap weighs 1 in both passes
-    # (on a level, its share of the cell's mass is the same), so its capped
-    # share is replaced by its value.
+    # (on a level of the pyramid, about as much: its cell and those beside
+    # it read back), so its capped share is replaced by its value.
     own = (colour - capped) * weight
     reached = total.w > 0
     scale = dr.rcp(dr.select(reached, total.w, 1.0))
@@ -121,14 +121,15 @@ def blur(tensor: np.ndarray, weights: np.ndarray, samples_per_pixel: float,
                mi.UInt32(pixel))
     dr.eval(out, reached)
     image = out.numpy().reshape(height, width, 3)
+    if not dr.all(reached):
+        reached = np.array(reached, dtype=np.float32).reshape(height, width)
+        image = pull_push(image * reached[..., None], reached)
+    if tensor.shape[-1] == 3:
+        return image
     result = np.array(tensor, dtype=np.float32, copy=True)
     result[..., :3] = image
-    if result.shape[-1] > 3 and not covered.all():
+    if not covered.all():
         result[..., 3:] = pull_push(np.ascontiguousarray(tensor[..., 3:]), weights)
-    reached = np.array(reached, dtype=bool).reshape(height, width)
-    if not reached.all():
-        result[..., :3] = pull_push(result[..., :3] * reached[..., None],
-                                    reached.astype(np.float32))
     return result
 
 

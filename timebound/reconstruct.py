@@ -195,23 +195,23 @@ def plan(requested: str, budget: float | None, pixels: int, costs,
                     f"{with_levels} it leaves up to {gain:.2f} of fill's error from the "
                     f"same samples{measured_on}")
         return None
-    blur = _blur_plan(budget, pixels, costs, measured_blur)
+    blurring = _blur_plan(budget, pixels, costs, measured_blur)
     for levels in range(LEVELS, 0, -1):
         filter_cost = shortened_filter(costs, levels).reserve(pixels)
         samples = samples_after(filter_cost, holes="filter-holes")
         why = refusal(levels, filter_cost, samples)
         if why is None:
             gain = filter_gain(levels, samples / pixels, measured_gain)
-            if blur is not None and blur.share / blur.samples < gain / samples:
-                return "blur", (f"{blur.why(f'the filter {gain:.2f} of it from {samples}')}; "
+            if blurring is not None and blurring.share / blurring.samples < gain / samples:
+                return "blur", (f"{blurring.why(f'the filter {gain:.2f} of it from {samples}')}; "
                                 f"{why_not}"), LEVELS
             of_levels = "" if levels == LEVELS else f" with {levels} of {LEVELS} levels"
             return "filter", (f"the filter's predicted {filter_cost * 1e3:.1f} ms{of_levels} fit "
                               f"{FILTER_SHARE:.0%} of the budget, for up to "
                               f"{filter_gain(levels, 1.0, measured_gain):.2f} of fill's error"
                               f"{measured_on}; {why_not}"), levels
-    if blur is not None and blur.share / blur.samples < 1.0 / max(fill_samples, 1):
-        return "blur", (f"{blur.why(f'fill all of it from {fill_samples}')}; {why}; "
+    if blurring is not None and blurring.share / blurring.samples < 1.0 / max(fill_samples, 1):
+        return "blur", (f"{blurring.why(f'fill all of it from {fill_samples}')}; {why}; "
                         f"{why_not}"), LEVELS
     # (The last level tried is the cheapest: why even that one was refused.)
     return "fill", f"{why}; {why_not}", LEVELS
@@ -809,7 +809,11 @@ def finish(requested: str, planned: str, reason: str, tensor: np.ndarray, weight
     if planned == "fill":
         return unbiased(reason)
     if planned == "blur":
-        if pace * costs("blur").predict(weights.size) > time_left - (time.perf_counter() - t0):
+        # At its own pace, as the fill (see unbiased): it too fills the
+        # holes, which left black cost far more than its misfit (with the
+        # waves' pace, 2 renders of 5 on env-lit.xml at 20 ms left them
+        # black, 0.36 and 0.71 against 0.010-0.014 blurred).
+        if costs("blur").predict(weights.size) > time_left - (time.perf_counter() - t0):
             return unbiased(f"{reason}; blur: no time left: the unbiased estimate kept")
         return run("blur")[0], done("blur", reason)
     if planned not in GUIDED:
