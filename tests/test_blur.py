@@ -183,7 +183,8 @@ def test_a_render_blurs_and_a_blur_that_no_longer_fits_leaves_the_unbiased_estim
     import copy
     scene = plane_scene(res=24)
     pixels = 24 * 24
-    timebound.render(scene, spp=2, reconstruct="blur")            # (compiles)
+    for _ in range(2):                        # (compiles the blur's kernels and the waves')
+        timebound.render(scene, budget=0.2, spp=64, reconstruct="blur")
     model = cost(id(scene), "blur", pixels)
     saved = copy.copy(model)
     try:
