@@ -14,7 +14,7 @@ import numpy as np
 
 from . import classic
 from .options import RenderOptions
-from . import blur, gain, planner, reconstruct
+from . import gain, planner, reconstruct
 from .film import warm_up as film_warm_up
 from .report import Report
 from .scheduler import render_scene
@@ -257,8 +257,7 @@ def warmup(scene, **options) -> Report:
         # 512x512 where sparse films take 4-5; by renders of half a pass,
         # it was refused for lack of time in some and never learnt.)
         one_pass = render(scene, spp=1, **{**options, "reconstruct": "none"})
-        measured_blur = gain.measured_blur(id(scene))
-        spacing = measured_blur.spacing if measured_blur else blur.DEFAULT_SPACING
+        spacing = gain.blur_spacing(id(scene))
         weights = one_pass.coverage.astype(np.float32)
         half = weights.copy()
         half.reshape(-1)[::2] = 0.0

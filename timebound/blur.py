@@ -37,7 +37,7 @@ import drjit as dr
 import mitsuba as mi
 import numpy as np
 
-from .film import cap_luminance, children, pack4, pull_push, pyramid_levels
+from .film import cap_luminance, cap_scale, children, pack4, pull_push, pyramid_levels
 
 #: Widths tried at warm-up, in sample spacings (:mod:`timebound.gain`
 #: keeps the one that leaves the least error on the scene), and the one
@@ -92,7 +92,7 @@ def blur(tensor: np.ndarray, weights: np.ndarray, samples_per_pixel: float,
     cap = cap_luminance(rgb, covered, BLUR_CAP_QUANTILE)
     weight = mi.Float(np.ascontiguousarray(weights, np.float32).ravel())
     colour = dr.unravel(mi.Color3f, mi.Float(rgb.ravel()))
-    capped = _capped(colour, dr.opaque(mi.Float, cap))
+    capped = colour * cap_scale(mi.luminance(colour), dr.opaque(mi.Float, cap))
     pixel = dr.arange(mi.Int32, film.pixels)
     packed = pack4(mi.Vector4f(capped.x * weight, capped.y * weight, capped.z * weight, weight),
                    pixel)
@@ -131,11 +131,6 @@ def blur(tensor: np.ndarray, weights: np.ndarray, samples_per_pixel: float,
     if not covered.all():
         result[..., 3:] = pull_push(np.ascontiguousarray(tensor[..., 3:]), weights)
     return result
-
-
-def _capped(colour: mi.Color3f, cap: mi.Float) -> mi.Color3f:
-    luminance = mi.luminance(colour)
-    return colour * dr.minimum(1.0, cap * dr.rcp(dr.maximum(luminance, 1e-30)))
 
 
 def _halved(packed: mi.Float, fine, coarse) -> mi.Float:

@@ -105,10 +105,9 @@ class Level:
         return y, index - y * self.opaque_width
 
 
-def pixel_grid(height: int, width: int) -> Level:
-    """A film's size as kernels read it (:class:`Level`: opaque sizes, and
-    a pixel's row and column by a float64 multiply)."""
-    return pyramid_levels(height, width)[0]
+def cap_scale(luminance: mi.Float, cap: mi.Float) -> mi.Float:
+    """What scales a colour of ``luminance`` to ``cap`` at most."""
+    return dr.minimum(1.0, cap / dr.maximum(luminance, 1e-30))
 
 
 def pack4(v: mi.Vector4f, pixel: mi.Int32) -> mi.Float:
@@ -161,8 +160,7 @@ def _pull_traced(source, weight, channels: int, cap, fine: Level, coarse: Level)
         values = [dr.gather(mi.Float, source, pixel * channels + k, exists) * traced
                   for k in range(channels)]
         if cap is not None:
-            luminance = sum(float(LUMINANCE[k]) * values[k] for k in range(3))
-            scale = dr.minimum(1.0, cap / dr.maximum(luminance, 1e-30))
+            scale = cap_scale(sum(float(LUMINANCE[k]) * values[k] for k in range(3)), cap)
             values[:3] = [value * scale for value in values[:3]]
         sums = [total + value for total, value in zip(sums, values + [traced])]
     level = _clamped(sums)
@@ -196,9 +194,9 @@ def _parents(pixel: mi.Int32, fine: Level, coarse: Level) -> list:
             for row, wy in ((cy, 0.75), (ny, 0.25)) for column, wx in ((cx, 0.75), (nx, 0.25))]
 
 
-def _upsampled(plane: mi.Float, parents: list, active=True) -> mi.Float:
+def _upsampled(plane: mi.Float, parents: list) -> mi.Float:
     """``plane`` of the coarse level at the fine pixels of ``parents``."""
-    return sum(weight * dr.gather(mi.Float, plane, cell, active) for cell, weight in parents)
+    return sum(weight * dr.gather(mi.Float, plane, cell) for cell, weight in parents)
 
 
 def _push(color: list, planes: list, fine: Level, coarse: Level) -> list:
@@ -215,8 +213,7 @@ def _push_traced(color: list, source, weight, fine: Level, coarse: Level) -> mi.
     """The last push, onto the film (H x W x C flat, a lane a value):
     traced pixels keep their value exactly, the others take the colour of
     the cells above them, of their channel (read from the planes laid out
-    as the film is: four gathers a lane, where one a plane and channel took
-    three times as long)."""
+    as the film is: four gathers a lane, not four a plane)."""
     channels = len(color)
     cell = dr.arange(mi.Int32, coarse.pixels)
     above = dr.empty(mi.Float, coarse.pixels * channels)

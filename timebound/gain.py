@@ -173,6 +173,14 @@ def measured_blur(scene_key) -> BlurGain | None:
     return _measured_blur.get(scene_key)
 
 
+def blur_spacing(scene_key) -> float:
+    """The blur's width on the scene, in sample spacings: the one measured,
+    else the blur's default."""
+    from .blur import DEFAULT_SPACING
+    measured = _measured_blur.get(scene_key)
+    return measured.spacing if measured else DEFAULT_SPACING
+
+
 def forget(scene_key) -> None:
     _measured.pop(scene_key, None)
     _measured_blur.pop(scene_key, None)

@@ -25,7 +25,7 @@ from .background import single_sample_pixels
 from .film import block_covers_film, coverage
 from .planner import Planner, costs_of
 from .planner import cost as planner_cost
-from . import blur, frozen, gain, machine, reconstruct
+from . import frozen, gain, machine, reconstruct
 from .integrators.features import PixelStats
 from .integrators.records import Records, record_type
 from .integrators.wave import (CameraSetup, WaveSettings, run_wave, spawn_camera_records,
@@ -223,9 +223,9 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
 
     def costs(kind):
         return planner_cost(id(scene), kind, width * height)
-    blur_gain = gain.measured_blur(id(scene))
     method, reason, filter_levels = reconstruct.plan(options.reconstruct, budget, width * height,
-                                                     costs, gain.measured(id(scene)), blur_gain)
+                                                     costs, gain.measured(id(scene)),
+                                                     gain.measured_blur(id(scene)))
     kernel = reconstruct.film_kernel(film.rfilter())
     guided = method in reconstruct.GUIDED
     needs_stats = getattr(policy, "needs_stats", False)
@@ -257,8 +257,7 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
                                          stats if guided else None,
                                          deadline - time.perf_counter(), costs, kernel,
                                          filter_levels, pace, next_rank / (width * height),
-                                         blur_gain.spacing if blur_gain else
-                                         blur.DEFAULT_SPACING)
+                                         gain.blur_spacing(id(scene)))
         return settled, raw, weights, image, done
 
     kernels = _KernelLog()
