@@ -200,3 +200,40 @@ def test_a_render_blurs_and_a_blur_that_no_longer_fits_leaves_the_unbiased_estim
     finally:
         model.__dict__.update(saved.__dict__)
         forget(id(scene))
+
+
+def test_a_blur_late_by_less_than_the_grace_runs_only_where_the_film_has_holes():
+    """After a last wave that ran late, the blur still runs if predicted to
+    end within HOLES_GRACE of the deadline, but only where the alternative
+    is holes left black: on a film with a sample in every pixel the
+    unbiased estimate is kept on time."""
+    from timebound.costmodel import LinearCost
+    from timebound.planner import _costs
+    import copy
+    key = "late-blur"
+    blur_s = 0.01
+    rng = np.random.default_rng(3)
+    try:
+        _costs[(key, "fill")] = LinearCost(fixed=0.0, per_lane=blur_s / 1e4, samples=3)
+        blur_model = cost(key, "blur", 10_000)
+        saved = copy.copy(blur_model)
+        blur_model.__dict__.update(LinearCost(fixed=0.0, per_lane=blur_s / 1e4,
+                                              samples=3).__dict__)
+        dense = np.ones((100, 100), np.float32)
+        sparse = (rng.random((100, 100)) < 0.3).astype(np.float32)
+        tensor = rng.random((100, 100, 3)).astype(np.float32)
+        left = blur_s - reconstruct.HOLES_GRACE / 2
+        image, done = reconstruct.finish("blur", "blur", "asked for", tensor * sparse[..., None],
+                                         sparse, None, left, lambda kind: cost(key, kind, 10_000))
+        assert done.method == "blur" and "after the deadline" in done.reason
+        assert (image > 0).all()
+        _, done = reconstruct.finish("blur", "blur", "asked for", tensor, dense, None, left,
+                                     lambda kind: cost(key, kind, 10_000))
+        assert done.method != "blur" and "blur: no time left" in done.reason
+        _, done = reconstruct.finish("blur", "blur", "asked for", tensor * sparse[..., None],
+                                     sparse, None, blur_s - 2 * reconstruct.HOLES_GRACE,
+                                     lambda kind: cost(key, kind, 10_000))
+        assert done.method == "none"
+    finally:
+        blur_model.__dict__.update(saved.__dict__)
+        forget(key)

@@ -692,25 +692,35 @@ def test_the_change_counts_only_pixels_with_samples():
 
 
 def test_holes_are_left_black_when_filling_them_no_longer_fits():
-    """The unbiased estimate skips a fill that would overrun the deadline
-    (asked for, or as auto's fallback), and fills where it fits."""
+    """The unbiased estimate skips a fill predicted to end more than
+    HOLES_GRACE after the deadline (asked for, or as auto's fallback), runs
+    one predicted to end within it, saying by how much, and fills where it
+    fits."""
     from timebound.costmodel import LinearCost
     from timebound.planner import _costs
     key = "no-time-to-fill"
+    fill_s = 0.01
     try:
-        _costs[(key, "fill")] = LinearCost(fixed=0.0, per_lane=1e-8, samples=3)   # 1 ms
+        _costs[(key, "fill")] = LinearCost(fixed=0.0, per_lane=fill_s / 1e5, samples=3)
         weights = np.zeros((100, 1000), np.float32)
         weights[:, :10] = 1.0
         tensor = np.ones((100, 1000, 3), np.float32) * weights[..., None]
+        too_late = fill_s - 2 * reconstruct.HOLES_GRACE
         image, done = reconstruct.finish("fill", "fill", "asked for", tensor, weights, None,
-                                         0.0005, lambda kind: cost(key, kind))
+                                         too_late, lambda kind: cost(key, kind))
         assert done.method == "none" and "no time left" in done.reason
         assert np.array_equal(image, tensor)
         _, done = reconstruct.finish("auto", "fill", "planned", tensor, weights, None,
-                                     0.0005, lambda kind: cost(key, kind))
+                                     too_late, lambda kind: cost(key, kind))
         assert done.method == "none"
+        # (the time finish takes before it decides counts against the grace)
+        image, done = reconstruct.finish("auto", "fill", "planned", tensor, weights, None,
+                                         fill_s - reconstruct.HOLES_GRACE / 2,
+                                         lambda kind: cost(key, kind))
+        assert done.method == "fill" and "after the deadline" in done.reason
+        assert (image > 0).all()
         _, done = reconstruct.finish("auto", "fill", "planned", tensor, weights, None,
                                      0.5, lambda kind: cost(key, kind))
-        assert done.method == "fill"
+        assert done.method == "fill" and "after the deadline" not in done.reason
     finally:
         forget(key)

@@ -354,16 +354,17 @@ def error_worker(args) -> None:
                 return (r.image, r.report.elapsed, r.report.rays_total,
                         r.report.reconstruction, r.report.reconstruction_time,
                         r.report.estimated_relmse, r.report.reconstruction_reason,
-                        len(r.report.wave_sizes))
+                        len(r.report.wave_sizes), r.report.waves_recorded)
         for budget in ERROR_BUDGETS:
             for seed in range(args.seeds):
                 image, elapsed, work, *recon = run(budget, seed)
-                reconstruction, recon_s, estimate, reason, waves = recon or (
-                    "", 0.0, None, "", None)
+                reconstruction, recon_s, estimate, reason, waves, recorded = recon or (
+                    "", 0.0, None, "", None, None)
                 rows.append({"scene": path.name, "method": args.method, "budget": budget,
                              "seed": seed, "elapsed": elapsed,
                              "reconstruction": reconstruction, "reconstruct_s": recon_s,
                              "estimated_relmse": estimate, "reason": reason, "waves": waves,
+                             "waves_recorded": recorded,
                              "overshoot": max(0.0, elapsed - budget),
                              "relmse": metrics.relmse(image, ref),
                              "rmse": metrics.rmse(image, ref),

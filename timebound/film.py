@@ -255,6 +255,7 @@ def cap_luminance(image: np.ndarray, covered: np.ndarray,
     them."""
     traced = np.flatnonzero(covered)
     sample = traced[::max(1, traced.size // FILL_CAP_SAMPLE)]
-    luminance = image.reshape(-1, image.shape[-1])[sample, :3] @ LUMINANCE
+    # (np.take: a fancy index with a slice beside it took 3-5 times as long)
+    luminance = np.take(image.reshape(-1, image.shape[-1]), sample, axis=0)[:, :3] @ LUMINANCE
     k = int(quantile * (luminance.size - 1))
     return max(float(np.partition(luminance, k)[k]), 0.0)

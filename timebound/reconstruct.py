@@ -104,6 +104,12 @@ MIN_ALBEDO = 0.02
 #: this many samples a pixel: beyond, its share was not measured, and the
 #: guided methods know the noise of each pixel, which the blur does not.
 BLUR_MAX_SPP = 2.0
+#: Where the last wave ran late and no hole filling fits the time left, the
+#: blur or the fill still runs if it is predicted to end at most this long
+#: after the deadline: holes left black cost far more than a little time
+#: (at 20 ms on ``teapot.nff``, relMSE 0.39 against 0.03-0.05 blurred),
+#: and the deadline's target allows a p99 of 5 ms at short budgets.
+HOLES_GRACE = 2e-3
 
 
 @dataclass
@@ -774,18 +780,30 @@ def finish(requested: str, planned: str, reason: str, tensor: np.ndarray, weight
                 0.0, seconds - shortened_filter(costs, ran).predict(weights.size))
         return image, change, ran
 
+    def lateness(method) -> float:
+        """How long after the deadline ``method`` is predicted to end, at
+        its own pace (negative: before it)."""
+        return costs(method).predict(weights.size) - (time_left - (time.perf_counter() - t0))
+
+    def filling(method, why):
+        """Run ``method``, which fills the holes; its reason says when it
+        was predicted to end after the deadline (within HOLES_GRACE)."""
+        late = lateness(method) if has_holes else 0.0
+        if late > 0:
+            why += (f"; run though predicted to end {late * 1e3:.1f} ms after the deadline: "
+                    f"holes left black cost more")
+        return run(method)[0], done(method, why)
+
     def unbiased(why: str):
         """The unbiased estimate, its holes filled where that still fits
-        (a last wave slower than planned may have taken the fill's time), at
-        the fill's own pace: holes left black cost far more error than a
-        guided method given up (at 20 ms on ``teapot.nff``, 0.40 against
-        0.12 filled), and a fill's misfit a few milliseconds."""
-        if (not (weights > 0).all() and costs("fill").predict(weights.size)
-                > time_left - (time.perf_counter() - t0)):
-            method, why = "none", why + "; no time left to fill the holes"
-        else:
-            method = "fill"
-        return run(method)[0], done(method, why)
+        (a last wave slower than planned may have taken the fill's time),
+        or ends within HOLES_GRACE of the deadline, at the fill's own pace:
+        holes left black cost far more error than a guided method given up
+        (at 20 ms on ``teapot.nff``, 0.40 against 0.12 filled), and a
+        fill's misfit a few milliseconds."""
+        if has_holes and lateness("fill") > HOLES_GRACE:
+            return run("none")[0], done("none", why + "; no time left to fill the holes")
+        return filling("fill", why)
 
     def levels_that_fit(method, planned_levels) -> int:
         """How much of ``method`` still fits, now that the last wave's misfit
@@ -806,6 +824,7 @@ def finish(requested: str, planned: str, reason: str, tensor: np.ndarray, weight
         return f"{why}; {levels_run} of {LEVELS} levels: the time left"
 
     cold = False
+    has_holes = not (weights > 0).all()
     if planned == "fill":
         return unbiased(reason)
     if planned == "blur":
@@ -813,9 +832,9 @@ def finish(requested: str, planned: str, reason: str, tensor: np.ndarray, weight
         # holes, which left black cost far more than its misfit (with the
         # waves' pace, 2 renders of 5 on env-lit.xml at 20 ms left them
         # black, 0.36 and 0.71 against 0.010-0.014 blurred).
-        if costs("blur").predict(weights.size) > time_left - (time.perf_counter() - t0):
+        if lateness("blur") > (HOLES_GRACE if has_holes else 0.0):
             return unbiased(f"{reason}; blur: no time left: the unbiased estimate kept")
-        return run("blur")[0], done("blur", reason)
+        return filling("blur", reason)
     if planned not in GUIDED:
         return run(planned)[0], done(planned, reason)
     if requested != "auto":
