@@ -409,3 +409,21 @@ def test_adaptive_passes_skip_pixels_planned_for_one_sample():
     (pixel, sample, weight), = _adaptive_passes(policy, _noisy_stats(40, 30, single))
     assert many[pixel].all() and (sample > 0).all()
     np.testing.assert_allclose(np.bincount(pixel, weight, 1200)[many], 1.0, rtol=1e-6)
+
+
+def test_the_later_pass_table_is_made_once_for_read_only_inputs():
+    """The pixels a later pass visits (the order less the single-sample
+    pixels, in order) are made once for a read-only order and mask, which
+    renders of one scene share, and anew for arrays that may change."""
+    from timebound.policies import _later_pass_table
+    order = np.array([3, 0, 2, 1, 5, 4], np.uint32)
+    single = np.array([[True, False, False], [False, True, False]])
+    order.flags.writeable = single.flags.writeable = False
+    table, kept = _later_pass_table(order, single)
+    assert kept == 4 and list(table.numpy()) == [3, 2, 1, 5]
+    assert _later_pass_table(order, single)[0] is table
+    changing = single.copy()
+    fresh, _ = _later_pass_table(order, changing)
+    changing[0, 1] = True
+    again, kept = _later_pass_table(order, changing)
+    assert again is not fresh and kept == 3 and list(again.numpy()) == [3, 2, 5]

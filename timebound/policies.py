@@ -80,13 +80,11 @@ class Policy:
         (:mod:`timebound.background`). Called after :meth:`prepare`, before
         the first wave. Every pixel keeps its first sample in the first pass;
         the later passes skip these pixels."""
-        order = self._visiting_order()
-        keep = order[~np.asarray(single, bool).ravel()[order]]
-        self.later_pass = len(keep)
-        self.planned = self.pixel_count + (self.spp - 1) * len(keep)
-        # (a table of one where no pixel takes a second sample: no rank reads it)
-        self._order = _table(keep if len(keep) else [0])
-        self._later_pixels = dr.opaque(mi.UInt32, max(len(keep), 1))
+        table, kept = _later_pass_table(self._visiting_order(), single)
+        self.later_pass = kept
+        self.planned = self.pixel_count + (self.spp - 1) * kept
+        self._order = table
+        self._later_pixels = dr.opaque(mi.UInt32, max(kept, 1))
 
     def _visiting_order(self) -> np.ndarray:
         """The pixels of :meth:`pixel_order` as an array (raster for None)."""
@@ -463,6 +461,29 @@ class PathsPolicy(ZOrderPolicy):
 
     name = "paths"
     whole_paths = True
+
+
+#: Later-pass tables made from read-only orders and masks (both cached
+#: where they come from, so the same objects render after render), keyed by
+#: their identities; each entry holds both, so that no id is reused.
+_later_pass_tables: dict = {}
+
+
+def _later_pass_table(order: np.ndarray, single: np.ndarray) -> tuple:
+    """The pixels of ``order`` not in ``single`` (H x W bool), as a table in
+    Dr.Jit's memory (of one entry where none is left: no rank reads it), and
+    their count. Made once for read-only inputs: at 512x512 it took 0.9 ms
+    of every render."""
+    key = (id(order), id(single))
+    entry = _later_pass_tables.get(key)
+    if entry is None:
+        keep = order[~np.asarray(single, bool).ravel()[order]]
+        entry = (order, single, _table(keep if len(keep) else [0]), len(keep))
+        if not (order.flags.writeable or single.flags.writeable):
+            if len(_later_pass_tables) >= 8:
+                _later_pass_tables.pop(next(iter(_later_pass_tables)))
+            _later_pass_tables[key] = entry
+    return entry[2], entry[3]
 
 
 def _table(values) -> mi.UInt32 | None:
