@@ -288,3 +288,31 @@ def test_the_fills_warm_up_takes_every_way_of_pull_push(monkeypatch):
     monkeypatch.setattr(film, "pull_push", recorded)
     film.warm_up(20, 30, 4)
     assert seen == {(capped, (20, 30, 4), True) for capped in (True, False)}
+
+
+def test_whole_path_waves_splat_with_atomics_where_that_fits_more_lanes():
+    """Under a deadline, a wave of whole paths is of the kind whose model
+    fits more lanes in the time left: "paths-local" (atomic splats) where
+    copying the film for each thread would cost more than the atomics, as
+    in a short render, "paths" in a long one; never "paths-local" on a film
+    that Dr.Jit does not copy (``expanded_splats`` 0). The local model,
+    unmeasured, is the other less the copies, at LOCAL_PER_LANE a lane."""
+    from timebound import planner as P
+    key = "splat-kinds"
+    try:
+        expanded = P.cost(key, "paths")
+        expanded.fixed, expanded.per_lane, expanded.samples = 3e-3, 4e-7, 5
+        planner = P.Planner(key, "deferred", 1 << 20, 1 << 20, deadline=1.0, whole_paths=True,
+                            pixels=1 << 18, reconstruction="none", expanded_splats=1 << 21)
+        local = planner.paths_local
+        assert local.fixed == pytest.approx(3e-3 - P.EXPAND_COST * (1 << 21))
+        assert local.per_lane == pytest.approx(P.LOCAL_PER_LANE * 4e-7)
+        local.samples = 5
+        assert planner.plan(0, 1 << 20, 0.008, remaining=1 << 30).kind == "paths-local"
+        assert planner.plan(0, 1 << 20, 0.5, remaining=1 << 30).kind == "paths"
+        plain = P.Planner(key, "deferred", 1 << 20, 1 << 20, deadline=1.0, whole_paths=True,
+                          pixels=1 << 18, reconstruction="none")
+        assert plain.paths_local is None
+        assert plain.plan(0, 1 << 20, 0.008, remaining=1 << 30).kind == "paths"
+    finally:
+        P.forget(key)

@@ -148,3 +148,29 @@ def test_waves_recorded_on_one_thread_are_not_replayed_on_two():
                           capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr[-2000:]
     assert float(done.stdout.split()[-1]) < 1e-5
+
+
+def test_waves_that_splat_with_atomics_render_the_same_image(monkeypatch):
+    """Waves of "paths-local" (``splats='local'``: atomic splats, a
+    recording of their own) render what waves of "paths" do, to float
+    rounding (the order of the sums within a pixel differs), and leave
+    Dr.Jit's threshold as it was."""
+    import drjit as dr
+    scene = mi.load_dict(mirror_glass_scene(16))
+    options = dict(spp=6, wave_size=200, seed=5)
+    expanded = timebound.render(scene, splats="expanded", **options)
+    seen = []
+    paths_wave = frozen.paths_wave
+
+    def spy(stages, rank, local_splats=False):
+        seen.append((local_splats, dr.expand_threshold()))
+        return paths_wave(stages, rank, local_splats)
+    monkeypatch.setattr(frozen, "paths_wave", spy)
+    threshold = dr.expand_threshold()
+    recorded = frozen.recordings()
+    local = timebound.render(scene, splats="local", **options)
+    assert frozen.recordings() > recorded
+    assert dr.expand_threshold() == threshold
+    assert seen and all(flag and traced_with == 0 for flag, traced_with in seen)
+    assert local.report.samples_traced == expanded.report.samples_traced == 6 * 16 * 16
+    assert np.abs(local.image - expanded.image).max() <= 1e-5 * max(1.0, float(expanded.image.max()))

@@ -59,6 +59,7 @@ def test_shipped_scenes_render(name):
     ("budget", -1.0, "budget"), ("budget", math.nan, "budget"), ("budget", "soon", "budget"),
     ("policy", "fastest", "scanline"), ("shadows", "never", "deferred, immediate"),
     ("max_depth", -2, "max_depth"), ("pool_capacity", 0, "pool_capacity"),
+    ("splats", "atomic", "auto, expanded, local"),
 ])
 def test_bad_properties_name_the_property(prop, value, needle):
     with pytest.raises(ValueError, match=needle) as info:

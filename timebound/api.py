@@ -14,6 +14,7 @@ import numpy as np
 
 from . import classic
 from .options import RenderOptions
+from .policies import resolve_policy
 from . import gain, planner, reconstruct
 from .film import warm_up as film_warm_up
 from .report import Report
@@ -278,6 +279,16 @@ def warmup(scene, **options) -> Report:
         # of half a pass beside the filter's reserved time teaches it.
         render(scene, spp=spp, budget=half_pass("paths+features", "filter", "filter-holes"),
                **{**options, "reconstruct": "filter"})
+    if options.get("splats", "auto") == "auto" and getattr(
+            resolve_policy(options.get("policy", RenderOptions().policy)), "whole_paths", False):
+        # Short renders may choose waves that splat with atomics: their
+        # recordings, and a model measured, so that no render under a
+        # deadline chooses them on a prior (and probes with small waves).
+        # (Waves without features, which the blur and the fill take, first.)
+        for budget, method in ((0.05, "fill"), (0.02, "fill"), (0.05, None)):
+            render(scene, spp=spp, budget=budget, **{**options, "splats": "local",
+                                                     "reconstruct": method or
+                                                     options.get("reconstruct", "auto")})
     render(scene, spp=spp, budget=0.3, **options)
     render(scene, spp=spp, budget=0.1, **options)
     return render(scene, spp=spp, budget=0.05, **options).report

@@ -6,6 +6,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from .options import SPLATS
+
 
 def _progress_bar(enabled: bool):
     if not enabled:
@@ -43,6 +45,8 @@ def _add_render_options(p: argparse.ArgumentParser) -> None:
                    help="end paths whose throughput falls below this (biased; default 0: off)")
     p.add_argument("--threads", type=int, default=None,
                    help="Dr.Jit threads (default: the cores other processes leave free)")
+    p.add_argument("--splats", default=None, choices=list(SPLATS),
+                   help="how waves of whole paths add to the film (default: auto)")
     p.add_argument("--warmup", action="store_true",
                    help="compile the kernels before the clock starts")
 
@@ -50,7 +54,7 @@ def _add_render_options(p: argparse.ArgumentParser) -> None:
 def _render_kwargs(args) -> dict:
     kwargs = {"budget": args.budget, "spp": args.spp, "seed": args.seed}
     for name in ("policy", "shadows", "max_depth", "reconstruct", "style", "split_delta",
-                 "cutoff", "threads"):
+                 "cutoff", "threads", "splats"):
         value = getattr(args, name)
         if value is not None:
             kwargs[name] = value

@@ -111,10 +111,11 @@ def _wave(stages, rank: mi.UInt32):
     return bounces, counts
 
 
-def paths_wave(stages, rank: mi.UInt32) -> tuple:
+def paths_wave(stages, rank: mi.UInt32, local_splats: bool = False) -> tuple:
     """The camera samples of these ranks traced to the end of their paths
     and splatted (``stages``: a WaveStages); returns the bounce rays and
-    the counts of each lane, not yet evaluated."""
+    the counts of each lane, not yet evaluated. ``local_splats``: whether
+    the caller has the splats traced with atomics (a recording of its own)."""
     graph = stages.frozen_key() if ENABLED else None
     # (A refusal holds for every scene of the same kinds and settings.)
     if graph is None or graph[1:] in refused:
@@ -122,7 +123,7 @@ def paths_wave(stages, rank: mi.UInt32) -> tuple:
     # A recording replayed on more threads than it was made on writes out
     # of bounds (a segmentation fault): one recording per thread count, read
     # at every wave (the count follows the free cores between renders).
-    key = (*graph, dr.thread_count())
+    key = (*graph, dr.thread_count(), local_splats)
     dr.eval(rank)
     # Until a key has recorded once, what the wave writes is kept: a
     # recording that Dr.Jit refuses has run part of the wave by then.

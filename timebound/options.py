@@ -8,6 +8,7 @@ import math
 from dataclasses import dataclass, fields, replace
 
 SHADOW_MODES = ("deferred", "immediate")
+SPLATS = ("auto", "expanded", "local")
 STYLES = ("path", "whitted")
 DEFAULT_POOL_CAPACITY = 1 << 19
 
@@ -41,7 +42,13 @@ class RenderOptions:
     tracers stop weak rays; an approximation, biased (darker), off at 0.
     ``threads``: Dr.Jit's threads for the render; ``None``: the cores that
     other processes leave free, measured before each render
-    (:mod:`timebound.machine`).
+    (:mod:`timebound.machine`). ``splats``: how a wave of whole paths adds
+    its samples to the film: ``"expanded"`` (onto a copy of the film for
+    each thread, summed after the wave: Dr.Jit's way on films of up to
+    ``dr.expand_threshold()`` values), ``"local"`` (atomic adds, pre-reduced
+    within each packet: less a wave, more a sample), ``"auto"`` (under a
+    deadline, the one whose cost model fits more samples in the time left;
+    without one, expanded; see :data:`timebound.planner.EXPAND_COST`).
     """
 
     budget: float | None = None
@@ -61,6 +68,7 @@ class RenderOptions:
     split_delta: bool = False
     cutoff: float = 0.0
     threads: int | None = None
+    splats: str = "auto"
 
     def __post_init__(self):
         _check_budget(self.budget)
@@ -80,6 +88,8 @@ class RenderOptions:
         if self.shadows not in SHADOW_MODES:
             raise ValueError(f"shadows: expected one of {', '.join(SHADOW_MODES)}, "
                              f"got {self.shadows!r}")
+        if self.splats not in SPLATS:
+            raise ValueError(f"splats: expected one of {', '.join(SPLATS)}, got {self.splats!r}")
         if self.style not in STYLES:
             raise ValueError(f"style: expected one of {', '.join(STYLES)}, got {self.style!r}")
         object.__setattr__(self, "background", _colour("background", self.background))

@@ -35,6 +35,20 @@ SHRINK = 0.5
 PROBE_WAVE = 4096
 #: Below this share of live slots, a wave runs on the live slots only.
 IN_PLACE_MIN_USE = 0.6
+#: Splatting a wave of whole paths onto a film of up to
+#: ``dr.expand_threshold()`` values, Dr.Jit's LLVM backend gives each
+#: thread a copy of the film, then sums the copies: no atomics, but a cost
+#: in every wave that grows with the film (at 512x512 on 2 cores, 1-2 ms
+#: of a wave's fixed cost). A "paths-local" wave splats with atomics
+#: instead, pre-reduced within each packet (``dr.ReduceMode.Local``),
+#: which costs more a lane. Waves of 2K-131K lanes at 512x512, the two
+#: ways interleaved in one process: ``teapot.nff`` 2.15 ms + 349 ns a lane
+#: expanded, 1.45 ms + 384 ns local; ``sc98.dat`` 3.46 ms + 631 ns, 1.33
+#: ms + 717 ns (local is the faster up to 20-25K lanes). Until measured,
+#: the local model is taken to save EXPAND_COST seconds per value of the
+#: film and thread; it costs LOCAL_PER_LANE times as much a lane.
+EXPAND_COST = 0.8e-9
+LOCAL_PER_LANE = 1.15
 
 #: Cost models live for the process, one per (scene, kind of wave).
 _costs: dict[tuple, LinearCost] = {}
@@ -94,7 +108,7 @@ def costs_of(scene_key, pixels: int) -> dict:
 
 @dataclass
 class WavePlan:
-    kind: str           # "in_place" or "subset"
+    kind: str           # "in_place", "subset", "paths" or "paths-local"
     lanes: int          # 0: nothing fits, stop
     births: int         # camera samples this wave may start
 
@@ -103,7 +117,8 @@ class Planner:
     def __init__(self, scene_key, shadows: str, capacity: int, largest_wave: int,
                  deadline: float, whole_paths: bool = False, pixels: int = 1,
                  reconstruction="fill", features: str = "", later_pass: int | None = None,
-                 filter_levels_left_out: int = 0):
+                 filter_levels_left_out: int = 0, expanded_splats: float = 0.0,
+                 splats: str = "auto"):
         self.key, self.capacity, self.largest_wave = scene_key, capacity, largest_wave
         self.has_deadline = deadline != math.inf
         self.whole_paths = whole_paths
@@ -118,6 +133,14 @@ class Planner:
         # with costs of their own.
         self._suffix = "+" + features if features else ""
         self.paths = self.cost("paths")
+        #: The model of waves of whole paths that splat with atomics
+        #: (``splats``: "local", or "auto" where the others splat onto
+        #: per-thread copies of the film: ``expanded_splats``, the film's
+        #: values times the threads; else None: every wave is of "paths").
+        self.splats = splats
+        self.paths_local = (self._local_model(expanded_splats)
+                            if splats == "local" or (splats == "auto" and expanded_splats)
+                            else None)
         # Pull-push fills holes for every method but "none" and the blur
         # (which fills them itself); the guided methods (filter, OIDN) and
         # the blur planned run after it, at every render, the filter less
@@ -148,10 +171,23 @@ class Planner:
             reserve += (self.filter_holes if self.fills_holes else self.fill).reserve(self.pixels)
         return reserve
 
+    def _local_model(self, expanded_splats: float) -> LinearCost:
+        """The model of "paths-local" waves: its cost a lane LOCAL_PER_LANE
+        times that of "paths" (its waves are the small ones, which say
+        little of it: learnt from them alone, it came out 1.5-1.7 times on
+        ``sc98.dat``), its fixed cost learnt, and until one is measured the
+        fixed cost of "paths" less the copies of the film (EXPAND_COST)."""
+        local = self.cost("paths-local")
+        if not local.samples:
+            local.fixed = max(0.0, self.paths.fixed - EXPAND_COST * expanded_splats)
+            local.spread, local.peak = self.paths.spread, self.paths.peak
+        local.per_lane = LOCAL_PER_LANE * self.paths.per_lane
+        return local
+
     def cost(self, kind: str) -> LinearCost:
         """The model of a kind of wave (of this render's kernels) or of a
         finishing step."""
-        if kind in ("paths", "in_place", "subset"):
+        if kind in ("paths", "paths-local", "in_place", "subset"):
             kind += self._suffix
         return cost(self.key, kind, self.pixels)
 
@@ -224,8 +260,14 @@ class Planner:
         passes are smaller than the first (pixels planned one sample), the
         first pass ends a wave of its own."""
         lanes = most = min(remaining, self.largest_wave)
+        kind = "paths-local" if self.splats == "local" else "paths"
         if self.has_deadline:
-            m = self.paths
+            m = self.paths_local if self.splats == "local" else self.paths
+            if self.splats == "auto" and self.paths_local is not None:
+                # The way of splatting that fits more lanes in the time left.
+                room = time_left - self.finish.reserve(0) - self.reserve_after(next_rank)
+                if self.paths_local.lanes_within(room) > m.lanes_within(room):
+                    kind, m = "paths-local", self.paths_local
 
             def fitting(reserve):
                 return min(most, m.lanes_within(time_left - reserve),
@@ -248,13 +290,13 @@ class Planner:
             if m.samples < 3:
                 lanes = min(lanes, PROBE_WAVE << (2 * m.samples))
             if lanes < MIN_WAVE and not (lanes == remaining and lanes >= 2):
-                return WavePlan("paths", 0, 0)
+                return WavePlan(kind, 0, 0)
         end = next_rank + lanes
         if next_rank < self.pixels < end and self.later_pass < self.pixels:
             lanes = self.pixels - next_rank     # passes of two sizes: end the first
         elif lanes < remaining and end > self.pixels and lanes > self.later_pass > 0:
             lanes -= (end - self.pixels) % self.later_pass
-        return WavePlan("paths", lanes, lanes)
+        return WavePlan(kind, lanes, lanes)
 
     def _in_place_cost(self) -> float:
         """Until measured, an in-place wave is taken to cost what a subset

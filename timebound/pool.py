@@ -14,6 +14,8 @@ A wave runs in one of two ways:
 
 from __future__ import annotations
 
+import contextlib
+
 from dataclasses import dataclass
 
 import drjit as dr
@@ -157,13 +159,14 @@ class Pool:
                             n_new=lanes - n_existing, n_bounce=n_existing)
 
     def trace_whole_paths(self, stages, lanes: int, next_rank: int, pixels: int,
-                          later_pass: int) -> WaveResult:
+                          later_pass: int, local_splats: bool = False) -> WaveResult:
         """A wave of ``lanes`` new camera samples traced to the end of their
         paths in one kernel (born, traced and splatted without touching the
         slots). A wave that covers whole passes of one size (``pixels`` for
         the first, ``later_pass`` for the others) takes them pixel by pixel,
         so that neighbouring lanes trace neighbouring rays and splat to the
-        same pixel."""
+        same pixel. ``local_splats``: splat with atomics, never onto
+        per-thread copies of the film (see :data:`timebound.planner.EXPAND_COST`)."""
         lane = dr.arange(mi.UInt32, lanes)
         size, start = (later_pass, next_rank - pixels) if next_rank >= pixels else (pixels, next_rank)
         if (size == later_pass and start % size == 0 and lanes % size == 0 and lanes > size):
@@ -171,8 +174,10 @@ class Pool:
             rank = (lane % passes) * dr.opaque(mi.UInt32, size) + lane // passes
         else:
             rank = lane
-        bounces, counts = frozen.paths_wave(stages, rank + dr.opaque(mi.UInt32, next_rank))
-        dr.eval(*stages.outputs(), bounces, counts)
+        with _splats(local_splats):
+            bounces, counts = frozen.paths_wave(stages, rank + dr.opaque(mi.UInt32, next_rank),
+                                                local_splats)
+            dr.eval(*stages.outputs(), bounces, counts)
         shadow, broken, spoiled, weak = _totals(counts)
         return WaveResult(lanes=lanes, camera=lanes, bounce=int(dr.sum(bounces)[0]) - lanes,
                           shadow=shadow, finished=lanes, broken=broken, spoiled=spoiled,
@@ -194,6 +199,22 @@ class Pool:
         self.n_alive = self.n_alive + n_new - n_finished
         return WaveResult(lanes=lanes, camera=n_new, bounce=n_bounce, shadow=shadow,
                           finished=n_finished, broken=broken, spoiled=spoiled, weak=weak)
+
+
+@contextlib.contextmanager
+def _splats(local: bool):
+    """Scatter-reductions traced here splat with atomics where ``local``
+    (Dr.Jit picks the way when a scatter is traced: a threshold of 0 never
+    expands the target)."""
+    if not local:
+        yield
+        return
+    threshold = dr.expand_threshold()
+    dr.set_expand_threshold(0)
+    try:
+        yield
+    finally:
+        dr.set_expand_threshold(threshold)
 
 
 def _totals(counts: mi.Vector4u) -> tuple[int, int, int, int]:

@@ -239,7 +239,8 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
                       reconstruction=reconstruct.fallbacks(options.reconstruct, method),
                       filter_levels_left_out=reconstruct.LEVELS - filter_levels,
                       features=("" if stats is None else
-                                "features" if stats.records_primary else "moments"))
+                                "features" if stats.records_primary else "moments"),
+                      expanded_splats=_expanded_splats(block, policy), splats=options.splats)
 
     stages = WaveStages(scene, camera, policy, block, settings, stats)
     policy.set_budget(budget, planner.subset.per_lane)
@@ -274,15 +275,15 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
             kind = plan.kind
             recorded = frozen.recordings()
             t0 = time.perf_counter()
-            if kind == "paths":
+            if kind in ("paths", "paths-local"):
                 result = pool.trace_whole_paths(stages, plan.lanes, next_rank, width * height,
-                                                policy.later_pass)
+                                                policy.later_pass, kind == "paths-local")
             elif kind == "in_place":
                 result = pool.advance_all(stages, plan.births, next_rank)
             else:
                 slots, n_existing = _select(pool, policy, plan.lanes, plan.births, next_rank)
                 result = pool.advance_slots(stages, slots, n_existing, next_rank)
-            if kind != "paths":
+            if kind not in ("paths", "paths-local"):
                 cut, settled = _cut(scene, pool, stages)
                 result.finished += cut
                 result.shadow += settled
@@ -357,6 +358,17 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
     report.elapsed = time.perf_counter() - start
     return RenderOutput(tensor=tensor, report=report, coverage=covered, timeline=snapshots,
                         raw=raw, features=stats)
+
+
+def _expanded_splats(block: mi.ImageBlock, policy) -> int:
+    """For a policy of whole-path waves, the values that Dr.Jit's LLVM
+    backend writes to splat a wave onto per-thread copies of the film (its
+    values times the threads), where it makes such copies (a film of up to
+    ``dr.expand_threshold()`` values); else 0."""
+    values = dr.width(block.tensor().array)
+    if not getattr(policy, "whole_paths", False) or values > dr.expand_threshold():
+        return 0
+    return values * dr.thread_count()
 
 
 def _learn_reconstruction(planner: Planner, done, covered: np.ndarray) -> None:
