@@ -295,7 +295,8 @@ def test_whole_path_waves_splat_with_atomics_where_that_fits_more_lanes():
     fits more lanes in the time left: "paths-local" (atomic splats) where
     copying the film for each thread would cost more than the atomics, as
     in a short render, "paths" in a long one; never "paths-local" on a film
-    that Dr.Jit does not copy (``expanded_splats`` 0). The local model,
+    that Dr.Jit does not copy (``expanded_splats`` 0) or whose copies cost
+    less than LOCAL_MIN_SAVING. The local model,
     unmeasured, is the other less the copies, at LOCAL_PER_LANE a lane."""
     from timebound import planner as P
     key = "splat-kinds"
@@ -314,5 +315,8 @@ def test_whole_path_waves_splat_with_atomics_where_that_fits_more_lanes():
                           pixels=1 << 18, reconstruction="none")
         assert plain.paths_local is None
         assert plain.plan(0, 1 << 20, 0.008, remaining=1 << 30).kind == "paths"
+        small = P.Planner(key, "deferred", 1 << 20, 1 << 20, deadline=1.0, whole_paths=True,
+                          pixels=1 << 14, reconstruction="none", expanded_splats=1 << 17)
+        assert small.paths_local is None        # copies of 0.1 ms: not worth a choice
     finally:
         P.forget(key)

@@ -39,3 +39,30 @@ def test_flip_orders_images_by_visible_error():
     assert metrics.flip(ref, ref) == pytest.approx(0, abs=1e-6)
     assert 0 < metrics.flip(slightly, ref) < metrics.flip(badly, ref) <= 1
     assert 0 < metrics.flip(badly, ref, hdr=False) <= 1
+
+
+def test_hdr_flip_takes_the_lit_pixels_median_where_most_of_the_reference_is_black():
+    """Against a reference mostly black (where flip-evaluator's own
+    exposure range is empty and it aborts the process), FLIP's exposures
+    come from the median of the lit pixels, by FLIP's own formula: on a
+    reference lit everywhere, that formula gives FLIP's exposures. A black
+    reference is refused."""
+    import math
+    import flip_evaluator
+    rng = np.random.default_rng(4)
+    lit = rng.random((32, 32, 3)).astype(np.float32) + 0.05
+    *_, used = flip_evaluator.evaluate(lit, lit, "HDR", inputsRGB=False, applyMagma=False)
+    luminance = lit @ np.array([0.2126, 0.7152, 0.0722], np.float32)
+    start, stop = metrics._unit_exposures()
+    assert start - math.log2(float(luminance.max())) == pytest.approx(
+        used["startExposure"], abs=1e-4)
+    assert stop - math.log2(float(np.median(luminance))) == pytest.approx(
+        used["stopExposure"], abs=1e-4)
+    ref = np.zeros((64, 64, 3), np.float32)
+    ref[16:48, 16:48] = lit              # a quarter of the pixels have light
+    slightly = ref + 0.01 * rng.random(ref.shape).astype(np.float32)
+    badly = ref + 0.5 * rng.random(ref.shape).astype(np.float32)
+    assert metrics.flip(ref, ref) == pytest.approx(0, abs=1e-6)
+    assert 0 < metrics.flip(slightly, ref) < metrics.flip(badly, ref) <= 1
+    with pytest.raises(ValueError, match="reference is black"):
+        metrics.flip(badly, np.zeros_like(ref))

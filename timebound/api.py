@@ -284,8 +284,9 @@ def warmup(scene, **options) -> Report:
         # Short renders may choose waves that splat with atomics: their
         # recordings, and a model measured, so that no render under a
         # deadline chooses them on a prior (and probes with small waves).
-        # (Waves without features, which the blur and the fill take, first.)
-        for budget, method in ((0.05, "fill"), (0.02, "fill"), (0.05, None)):
+        # (Waves without features, which the blur and the fill take, first;
+        # then the filter's, which record features.)
+        for budget, method in ((0.05, "fill"), (0.02, "fill"), (0.05, None), (0.1, "filter")):
             render(scene, spp=spp, budget=budget, **{**options, "splats": "local",
                                                      "reconstruct": method or
                                                      options.get("reconstruct", "auto")})

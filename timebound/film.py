@@ -29,13 +29,18 @@ def coverage(weights: np.ndarray) -> np.ndarray:
     return weights > 0
 
 
-def block_covers_film(block, width: int, height: int) -> bool:
-    """Whether every pixel of the film has sample weight in this image block
-    (its last channel, inside the border). A filter wider than a pixel
-    covers the film long before every pixel has a sample of its own."""
+def block_weight(block, width: int, height: int) -> mi.TensorXf:
+    """The sample weight an image block puts into each pixel of a film of
+    ``width`` x ``height`` (its last channel, inside its border)."""
     border = block.border_size()
-    weight = block.tensor()[border:border + height, border:border + width, -1]
-    return bool(dr.all(weight.array > 0))
+    return block.tensor()[border:border + height, border:border + width, -1]
+
+
+def block_covers_film(block, width: int, height: int) -> bool:
+    """Whether every pixel of the film has sample weight in this image block.
+    A filter wider than a pixel covers the film long before every pixel has
+    a sample of its own."""
+    return bool(dr.all(block_weight(block, width, height).array > 0))
 
 
 def pull_push(image: np.ndarray, weights: np.ndarray, capped: bool = False) -> np.ndarray:

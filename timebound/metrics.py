@@ -6,6 +6,9 @@ different shapes or with NaN/Inf, which would make any figure meaningless.
 
 from __future__ import annotations
 
+import functools
+import math
+
 import numpy as np
 
 
@@ -55,16 +58,55 @@ def psnr(image, reference, peak: float | None = None) -> float:
 def flip(image, reference, hdr: bool = True) -> float:
     """Mean FLIP error (NVIDIA's perceptual difference, package
     ``flip-evaluator``): HDR on linear radiance, or LDR on the images clipped
-    to [0, 1] (taken as linear)."""
+    to [0, 1] (taken as linear).
+
+    HDR-FLIP spans exposures from the largest and the median luminance of
+    the reference; where half its pixels or more are black (a small object
+    on a black background), that median is 0, the range is empty, and the
+    package aborts the whole process. The median of the pixels with light
+    stands in for it then; a reference without any light is refused."""
     image, reference = _check(image, reference)
+    flip_evaluator = _flip_evaluator()
+    image, reference = (np.maximum(a, 0).astype(np.float32) for a in (image, reference))
+    parameters = {}
+    if hdr:
+        luminance = reference[..., :3] @ np.array(_FLIP_LUMINANCE, np.float32)
+        if not (luminance > 0).any():
+            raise ValueError("flip: the reference is black: HDR-FLIP takes its exposures "
+                             "from the reference's luminance (hdr=False compares as LDR)")
+        if np.median(luminance) <= 0:
+            start, stop = _unit_exposures()
+            parameters = {"startExposure": start - math.log2(float(luminance.max())),
+                          "stopExposure": stop - math.log2(float(np.median(
+                              luminance[luminance > 0])))}
+    else:
+        image, reference = np.clip(image, 0, 1), np.clip(reference, 0, 1)
+    _, mean, _ = flip_evaluator.evaluate(reference, image, "HDR" if hdr else "LDR",
+                                         inputsRGB=False, applyMagma=False,
+                                         parameters=parameters)
+    return float(mean)
+
+
+#: The luminance HDR-FLIP reads from linear sRGB (the Y of CIE XYZ).
+_FLIP_LUMINANCE = (0.2126, 0.7152, 0.0722)
+
+
+def _flip_evaluator():
     try:
         import flip_evaluator
     except ImportError as error:
         raise ImportError("metrics.flip needs the package flip-evaluator "
                           "(pip install flip-evaluator)") from error
-    image, reference = (np.maximum(a, 0).astype(np.float32) for a in (image, reference))
-    if not hdr:
-        image, reference = np.clip(image, 0, 1), np.clip(reference, 0, 1)
-    _, mean, _ = flip_evaluator.evaluate(reference, image, "HDR" if hdr else "LDR",
-                                         inputsRGB=False, applyMagma=False)
-    return float(mean)
+    return flip_evaluator
+
+
+@functools.lru_cache(maxsize=1)
+def _unit_exposures() -> tuple[float, float]:
+    """FLIP's start and stop exposures for a reference whose median and
+    largest luminance are 1: the start is a constant of its tone mapper
+    less the log2 of the largest luminance, the stop another less the log2
+    of the median."""
+    white = np.ones((2, 2, 3), np.float32)
+    *_, used = _flip_evaluator().evaluate(white, white, "HDR", inputsRGB=False,
+                                          applyMagma=False)
+    return float(used["startExposure"]), float(used["stopExposure"])

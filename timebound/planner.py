@@ -49,6 +49,11 @@ IN_PLACE_MIN_USE = 0.6
 #: film and thread; it costs LOCAL_PER_LANE times as much a lane.
 EXPAND_COST = 0.8e-9
 LOCAL_PER_LANE = 1.15
+#: Films whose copies are predicted to cost less than this a wave splat
+#: the one way only: a choice between two models that differ by less than
+#: their misfit is a choice by noise (on the 128x128 Cornell box, whose
+#: copies cost about 0.1 ms, waves splatting with atomics ran 3 ms late).
+LOCAL_MIN_SAVING = 0.5e-3
 
 #: Cost models live for the process, one per (scene, kind of wave).
 _costs: dict[tuple, LinearCost] = {}
@@ -135,12 +140,13 @@ class Planner:
         self.paths = self.cost("paths")
         #: The model of waves of whole paths that splat with atomics
         #: (``splats``: "local", or "auto" where the others splat onto
-        #: per-thread copies of the film: ``expanded_splats``, the film's
-        #: values times the threads; else None: every wave is of "paths").
+        #: per-thread copies of the film that cost LOCAL_MIN_SAVING or more:
+        #: ``expanded_splats``, the film's values times the threads; else
+        #: None: every wave is of "paths").
         self.splats = splats
+        offered = splats == "auto" and EXPAND_COST * expanded_splats >= LOCAL_MIN_SAVING
         self.paths_local = (self._local_model(expanded_splats)
-                            if splats == "local" or (splats == "auto" and expanded_splats)
-                            else None)
+                            if splats == "local" or offered else None)
         # Pull-push fills holes for every method but "none" and the blur
         # (which fills them itself); the guided methods (filter, OIDN) and
         # the blur planned run after it, at every render, the filter less
@@ -264,10 +270,13 @@ class Planner:
         if self.has_deadline:
             m = self.paths_local if self.splats == "local" else self.paths
             if self.splats == "auto" and self.paths_local is not None:
-                # The way of splatting that fits more lanes in the time left.
+                # The way of splatting whose plain prediction fits more lanes
+                # in the time left (by the cautious one, the model less
+                # often measured, whose misfit is smaller, would win).
                 room = time_left - self.finish.reserve(0) - self.reserve_after(next_rank)
-                if self.paths_local.lanes_within(room) > m.lanes_within(room):
-                    kind, m = "paths-local", self.paths_local
+                local = self.paths_local
+                if (room - local.fixed) / local.per_lane > (room - m.fixed) / m.per_lane:
+                    kind, m = "paths-local", local
 
             def fitting(reserve):
                 return min(most, m.lanes_within(time_left - reserve),

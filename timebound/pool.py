@@ -15,7 +15,6 @@ A wave runs in one of two ways:
 from __future__ import annotations
 
 import contextlib
-
 from dataclasses import dataclass
 
 import drjit as dr

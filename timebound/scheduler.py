@@ -22,7 +22,7 @@ import numpy as np
 
 from .analysis import allowed_switches, analyze
 from .background import single_sample_pixels
-from .film import block_covers_film, coverage
+from .film import block_covers_film, block_weight, coverage
 from .planner import Planner, costs_of
 from .planner import cost as planner_cost
 from . import frozen, gain, machine, reconstruct
@@ -469,14 +469,22 @@ def develop(film: mi.Film, block: mi.ImageBlock, pool: Pool):
     weight of each pixel (H x W)."""
     film.prepare([])
     film.put_block(block)
+    weights = _weights(block, film)
     live_slots = dr.compress(pool.records.alive) if pool.n_alive else None
     if live_slots is not None and dr.width(live_slots):
         live = film.create_block()
         splat_paths(live, dr.gather(pool.record, pool.records, live_slots))
         film.put_block(live)
-    tensor = np.array(film.develop(), dtype=np.float32)
-    weights = np.array(film.bitmap(raw=True), copy=False)[..., -1]
-    return tensor, np.array(weights, dtype=np.float32)
+        weights += _weights(live, film)
+    return np.array(film.develop(), dtype=np.float32), weights
+
+
+def _weights(block: mi.ImageBlock, film: mi.Film) -> np.ndarray:
+    """The sample weight ``block`` adds to each pixel of the film (H x W),
+    read from the block: the film's raw bitmap, which holds the same sums,
+    copies every channel (0.9 ms at 512x512)."""
+    width, height = (int(v) for v in film.crop_size())
+    return np.array(block_weight(block, width, height).numpy(), dtype=np.float32)
 
 
 class _KernelLog:
