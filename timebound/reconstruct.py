@@ -728,7 +728,9 @@ def finish(requested: str, planned: str, reason: str, tensor: np.ndarray, weight
            blur_spacing: float = blur.DEFAULT_SPACING) -> tuple[np.ndarray, Reconstruction]:
     """Reconstruct the developed film with the planned method, where it
     still fits the time left (the filter with its planned ``levels``, or
-    fewer where only those fit; else the unbiased estimate). For ``auto``,
+    fewer where only those fit; the blur, on a film with holes, also where
+    it ends within HOLES_GRACE after the deadline; else the unbiased
+    estimate). For ``auto``,
     each of :func:`fallbacks` in turn, keeping the first that passes: not
     when the noise is too low for a filter to help, the samples too sparse
     for OIDN (which needs a sample in every pixel), or the time left too
