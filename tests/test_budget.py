@@ -320,3 +320,38 @@ def test_whole_path_waves_splat_with_atomics_where_that_fits_more_lanes():
         assert small.paths_local is None        # copies of 0.1 ms: not worth a choice
     finally:
         P.forget(key)
+
+
+@pytest.mark.parametrize("rfilter", ["box", "gaussian"])
+def test_develop_reads_the_film_weights_that_the_film_holds(rfilter):
+    """develop's per-pixel sample weight, read from the blocks (the render's
+    and that of paths still in flight), is what the film's raw bitmap holds
+    after both were put into it, with a filter that spreads samples over
+    the border or not."""
+    import drjit as dr
+    import mitsuba as mi
+    from timebound.integrators.records import record_type
+    from timebound.integrators.wave import splat_paths
+    from timebound.pool import Pool
+    from timebound.scheduler import develop
+    film = mi.load_dict({"type": "hdrfilm", "width": 12, "height": 10,
+                         "rfilter": {"type": rfilter}})
+    film.prepare([])
+    block = film.create_block()
+    rng = np.random.default_rng(2)
+    pool = Pool.acquire(64, record_type(False, False))
+    try:
+        records = pool.records
+        n = 40
+        records.pos = mi.Point2f(rng.random(64) * 12, rng.random(64) * 10)
+        records.L = mi.Color3f(rng.random((3, 64)))
+        records.valid = mi.Bool(np.ones(64, bool))
+        splat_paths(block, dr.gather(type(records), records, dr.arange(mi.UInt32, n)))
+        records.alive = mi.Bool(np.arange(64) >= n)       # the rest in flight
+        pool.n_alive = 64 - n
+        image, weights = develop(film, block, pool)
+        expected = np.array(film.bitmap(raw=True), copy=False)[..., -1]
+        assert weights.shape == (10, 12) and (weights > 0).any()
+        assert np.array_equal(weights, expected)
+    finally:
+        pool.release()
