@@ -236,19 +236,24 @@ def warmup(scene, **options) -> Report:
         # low would keep the fill from ever running, refused at the end of
         # every short render, so from ever being measured. Where this
         # render did not fill (a wave ran late, or a small film's pass fit),
-        # the fill is timed here, on the film it left with every other
-        # pixel dropped (its time hardly depends on the share traced).
+        # the fill is timed here, on the film it left (or, where it traced
+        # nothing, on a pass) with every other pixel dropped (its time
+        # hardly depends on the share traced).
         for budget in (0.05, 0.02):
             render(scene, spp=spp, budget=budget, **{**options, "reconstruct": "fill"})
         half = render(scene, spp=spp, budget=half_pass("paths", "fill"),
                       **{**options, "reconstruct": "fill"})
         fill = planner.cost(id(scene), "fill", pixels)
-        weights = half.coverage.astype(np.float32)
-        weights.reshape(-1)[::2] = 0.0
-        if not fill.samples and weights.any():     # (a film without samples fills nothing)
+        if not fill.samples:
+            # (a film without samples fills nothing: where that render
+            # traced none, a pass does)
+            film = (half if half.coverage.any() else
+                    render(scene, spp=1, **{**options, "reconstruct": "none"}))
+            weights = film.coverage.astype(np.float32)
+            weights.reshape(-1)[::2] = 0.0
             for _ in range(2):
                 t = time.perf_counter()
-                reconstruct.reconstruct("fill", half.raw, weights, None)
+                reconstruct.reconstruct("fill", film.raw, weights, None)
                 fill.update(pixels, time.perf_counter() - t)
     if options.get("reconstruct", "auto") in ("auto", "blur"):
         # The blur's model, timed here on films of the samples a pixel it
