@@ -179,6 +179,15 @@ def render(scene, budget: float | None = None, spp: int | None = None, seed: int
                   timeline=output.timeline, raw=output.raw, stats=output.features)
 
 
+def _every_other_pixel_dropped(covered: np.ndarray) -> np.ndarray:
+    """Sample weights of a film's traced pixels (``covered``), every other
+    pixel in raster order dropped: a film with holes, to time a
+    reconstruction on."""
+    weights = covered.astype(np.float32)
+    weights.reshape(-1)[::2] = 0.0
+    return weights
+
+
 def warmup(scene, **options) -> Report:
     """Compile the kernels a render of ``scene`` with these options will use,
     fault in the pool's memory and calibrate the cost model, so that the next
@@ -249,8 +258,7 @@ def warmup(scene, **options) -> Report:
             # traced none, a pass does)
             film = (half if half.coverage.any() else
                     render(scene, spp=1, **{**options, "reconstruct": "none"}))
-            weights = film.coverage.astype(np.float32)
-            weights.reshape(-1)[::2] = 0.0
+            weights = _every_other_pixel_dropped(film.coverage)
             for _ in range(2):
                 t = time.perf_counter()
                 reconstruct.reconstruct("fill", film.raw, weights, None)
@@ -265,8 +273,7 @@ def warmup(scene, **options) -> Report:
         one_pass = render(scene, spp=1, **{**options, "reconstruct": "none"})
         spacing = gain.blur_spacing(id(scene))
         weights = one_pass.coverage.astype(np.float32)
-        half = weights.copy()
-        half.reshape(-1)[::2] = 0.0
+        half = _every_other_pixel_dropped(one_pass.coverage)
         model = planner.cost(id(scene), "blur", pixels)
         for samples_per_pixel, film_weights in ((1.0, weights), (0.5, half)):
             for timed in (False, True, True):       # (a first call may compile)

@@ -11,6 +11,8 @@ import math
 
 import numpy as np
 
+from .integrators.features import LUMINANCE
+
 
 def _check(image, reference) -> tuple[np.ndarray, np.ndarray]:
     image = np.asarray(image, dtype=np.float64)
@@ -70,7 +72,7 @@ def flip(image, reference, hdr: bool = True) -> float:
     image, reference = (np.maximum(a, 0).astype(np.float32) for a in (image, reference))
     parameters = {}
     if hdr:
-        luminance = reference[..., :3] @ np.array(_FLIP_LUMINANCE, np.float32)
+        luminance = reference[..., :3] @ LUMINANCE     # (FLIP's Y, to 1e-6)
         if not (luminance > 0).any():
             raise ValueError("flip: the reference is black: HDR-FLIP takes its exposures "
                              "from the reference's luminance (hdr=False compares as LDR)")
@@ -85,10 +87,6 @@ def flip(image, reference, hdr: bool = True) -> float:
                                          inputsRGB=False, applyMagma=False,
                                          parameters=parameters)
     return float(mean)
-
-
-#: The luminance HDR-FLIP reads from linear sRGB (the Y of CIE XYZ).
-_FLIP_LUMINANCE = (0.2126, 0.7152, 0.0722)
 
 
 def _flip_evaluator():

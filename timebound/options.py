@@ -47,8 +47,9 @@ class RenderOptions:
     each thread, summed after the wave: Dr.Jit's way on films of up to
     ``dr.expand_threshold()`` values), ``"local"`` (atomic adds, pre-reduced
     within each packet: less a wave, more a sample), ``"auto"`` (under a
-    deadline, the one whose cost model fits more samples in the time left;
-    without one, expanded; see :data:`timebound.planner.EXPAND_COST`).
+    deadline, on a film whose copies cost LOCAL_MIN_SAVING a wave or more,
+    the one whose cost model fits more samples in the time left; else
+    expanded; see :data:`timebound.planner.EXPAND_COST`).
     """
 
     budget: float | None = None

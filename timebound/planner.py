@@ -35,6 +35,8 @@ SHRINK = 0.5
 PROBE_WAVE = 4096
 #: Below this share of live slots, a wave runs on the live slots only.
 IN_PLACE_MIN_USE = 0.6
+#: The kinds of waves of whole paths.
+WHOLE_PATHS = ("paths", "paths-local")
 #: Splatting a wave of whole paths onto a film of up to
 #: ``dr.expand_threshold()`` values, Dr.Jit's LLVM backend gives each
 #: thread a copy of the film, then sums the copies: no atomics, but a cost
@@ -51,8 +53,9 @@ EXPAND_COST = 0.8e-9
 LOCAL_PER_LANE = 1.15
 #: Films whose copies are predicted to cost less than this a wave splat
 #: the one way only: a choice between two models that differ by less than
-#: their misfit is a choice by noise (on the 128x128 Cornell box, whose
-#: copies cost about 0.1 ms, waves splatting with atomics ran 3 ms late).
+#: their misfit is a choice by noise. Offered on the 256x256 films of
+#: ``bench deadline`` (copies of about 0.4 ms), the p99 at 0.1 s under
+#: load was 5.3 ms (bound 5; one render 82.7 ms late); not offered, 2.9.
 LOCAL_MIN_SAVING = 0.5e-3
 
 #: Cost models live for the process, one per (scene, kind of wave).
@@ -193,7 +196,7 @@ class Planner:
     def cost(self, kind: str) -> LinearCost:
         """The model of a kind of wave (of this render's kernels) or of a
         finishing step."""
-        if kind in ("paths", "paths-local", "in_place", "subset"):
+        if kind in (*WHOLE_PATHS, "in_place", "subset"):
             kind += self._suffix
         return cost(self.key, kind, self.pixels)
 

@@ -787,6 +787,11 @@ def finish(requested: str, planned: str, reason: str, tensor: np.ndarray, weight
         its own pace (negative: before it)."""
         return costs(method).predict(weights.size) - (time_left - (time.perf_counter() - t0))
 
+    def in_time(method) -> bool:
+        """Whether ``method`` (the blur or the fill) is predicted to end by
+        the deadline, or, on a film with holes, within HOLES_GRACE of it."""
+        return lateness(method) <= (HOLES_GRACE if has_holes else 0.0)
+
     def filling(method, why):
         """Run ``method``, which fills the holes; its reason says when it
         was predicted to end after the deadline (within HOLES_GRACE)."""
@@ -803,7 +808,7 @@ def finish(requested: str, planned: str, reason: str, tensor: np.ndarray, weight
         holes left black cost far more error than a guided method given up
         (at 20 ms on ``teapot.nff``, 0.40 against 0.12 filled), and a
         fill's misfit a few milliseconds."""
-        if has_holes and lateness("fill") > HOLES_GRACE:
+        if has_holes and not in_time("fill"):
             return run("none")[0], done("none", why + "; no time left to fill the holes")
         return filling("fill", why)
 
@@ -834,7 +839,7 @@ def finish(requested: str, planned: str, reason: str, tensor: np.ndarray, weight
         # holes, which left black cost far more than its misfit (with the
         # waves' pace, 2 renders of 5 on env-lit.xml at 20 ms left them
         # black, 0.36 and 0.71 against 0.010-0.014 blurred).
-        if lateness("blur") > (HOLES_GRACE if has_holes else 0.0):
+        if not in_time("blur"):
             return unbiased(f"{reason}; blur: no time left: the unbiased estimate kept")
         return filling("blur", reason)
     if planned not in GUIDED:

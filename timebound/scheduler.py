@@ -23,7 +23,7 @@ import numpy as np
 from .analysis import allowed_switches, analyze
 from .background import single_sample_pixels
 from .film import block_covers_film, block_weight, coverage
-from .planner import Planner, costs_of
+from .planner import WHOLE_PATHS, Planner, costs_of
 from .planner import cost as planner_cost
 from . import frozen, gain, machine, reconstruct
 from .integrators.features import PixelStats
@@ -275,7 +275,7 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
             kind = plan.kind
             recorded = frozen.recordings()
             t0 = time.perf_counter()
-            if kind in ("paths", "paths-local"):
+            if kind in WHOLE_PATHS:
                 result = pool.trace_whole_paths(stages, plan.lanes, next_rank, width * height,
                                                 policy.later_pass, kind == "paths-local")
             elif kind == "in_place":
@@ -283,7 +283,7 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
             else:
                 slots, n_existing = _select(pool, policy, plan.lanes, plan.births, next_rank)
                 result = pool.advance_slots(stages, slots, n_existing, next_rank)
-            if kind not in ("paths", "paths-local"):
+            if kind not in WHOLE_PATHS:
                 cut, settled = _cut(scene, pool, stages)
                 result.finished += cut
                 result.shadow += settled
