@@ -202,11 +202,12 @@ def test_a_render_blurs_and_a_blur_that_no_longer_fits_leaves_the_unbiased_estim
         forget(id(scene))
 
 
-def test_a_blur_late_by_less_than_the_grace_runs_only_where_the_film_has_holes():
+def test_a_blur_late_by_less_than_the_grace_still_runs():
     """After a last wave that ran late, the blur still runs if predicted to
-    end within HOLES_GRACE of the deadline, but only where the alternative
-    is holes left black: on a film with a sample in every pixel the
-    unbiased estimate is kept on time."""
+    end within LATE_GRACE of the deadline, on a film with holes and on one
+    with weight in every pixel, saying what it saved; predicted to end
+    later, the unbiased estimate is kept (its holes left black where even
+    the fill would end too late)."""
     from timebound.costmodel import LinearCost
     from timebound.planner import _costs
     import copy
@@ -222,17 +223,22 @@ def test_a_blur_late_by_less_than_the_grace_runs_only_where_the_film_has_holes()
         dense = np.ones((100, 100), np.float32)
         sparse = (rng.random((100, 100)) < 0.3).astype(np.float32)
         tensor = rng.random((100, 100, 3)).astype(np.float32)
-        left = blur_s - reconstruct.HOLES_GRACE / 2
+        left = blur_s - reconstruct.LATE_GRACE / 2
+        too_late = blur_s - 2 * reconstruct.LATE_GRACE
         image, done = reconstruct.finish("blur", "blur", "asked for", tensor * sparse[..., None],
                                          sparse, None, left, lambda kind: cost(key, kind, 10_000))
-        assert done.method == "blur" and "after the deadline" in done.reason
+        assert done.method == "blur" and "holes left black cost more" in done.reason
         assert (image > 0).all()
-        _, done = reconstruct.finish("blur", "blur", "asked for", tensor, dense, None, left,
-                                     lambda kind: cost(key, kind, 10_000))
+        image, done = reconstruct.finish("blur", "blur", "asked for", tensor, dense, None, left,
+                                         lambda kind: cost(key, kind, 10_000))
+        assert done.method == "blur" and "the raw estimate cost more" in done.reason
+        assert not np.array_equal(image, tensor)
+        image, done = reconstruct.finish("blur", "blur", "asked for", tensor, dense, None,
+                                         too_late, lambda kind: cost(key, kind, 10_000))
         assert done.method != "blur" and "blur: no time left" in done.reason
+        assert np.array_equal(image, tensor)
         _, done = reconstruct.finish("blur", "blur", "asked for", tensor * sparse[..., None],
-                                     sparse, None, blur_s - 2 * reconstruct.HOLES_GRACE,
-                                     lambda kind: cost(key, kind, 10_000))
+                                     sparse, None, too_late, lambda kind: cost(key, kind, 10_000))
         assert done.method == "none"
     finally:
         blur_model.__dict__.update(saved.__dict__)

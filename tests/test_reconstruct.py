@@ -693,7 +693,7 @@ def test_the_change_counts_only_pixels_with_samples():
 
 def test_holes_are_left_black_when_filling_them_no_longer_fits():
     """The unbiased estimate skips a fill predicted to end more than
-    HOLES_GRACE after the deadline (asked for, or as auto's fallback), runs
+    LATE_GRACE after the deadline (asked for, or as auto's fallback), runs
     one predicted to end within it, saying by how much, and fills where it
     fits."""
     from timebound.costmodel import LinearCost
@@ -705,7 +705,7 @@ def test_holes_are_left_black_when_filling_them_no_longer_fits():
         weights = np.zeros((100, 1000), np.float32)
         weights[:, :10] = 1.0
         tensor = np.ones((100, 1000, 3), np.float32) * weights[..., None]
-        too_late = fill_s - 2 * reconstruct.HOLES_GRACE
+        too_late = fill_s - 2 * reconstruct.LATE_GRACE
         image, done = reconstruct.finish("fill", "fill", "asked for", tensor, weights, None,
                                          too_late, lambda kind: cost(key, kind))
         assert done.method == "none" and "no time left" in done.reason
@@ -715,7 +715,7 @@ def test_holes_are_left_black_when_filling_them_no_longer_fits():
         assert done.method == "none"
         # (the time finish takes before it decides counts against the grace)
         image, done = reconstruct.finish("auto", "fill", "planned", tensor, weights, None,
-                                         fill_s - reconstruct.HOLES_GRACE / 2,
+                                         fill_s - reconstruct.LATE_GRACE / 2,
                                          lambda kind: cost(key, kind))
         assert done.method == "fill" and "after the deadline" in done.reason
         assert (image > 0).all()

@@ -104,12 +104,15 @@ MIN_ALBEDO = 0.02
 #: this many samples a pixel: beyond, its share was not measured, and the
 #: guided methods know the noise of each pixel, which the blur does not.
 BLUR_MAX_SPP = 2.0
-#: Where the last wave ran late and no hole filling fits the time left, the
-#: blur or the fill still runs if it is predicted to end at most this long
-#: after the deadline: holes left black cost far more than a little time
-#: (at 20 ms on ``teapot.nff``, relMSE 0.39 against 0.03-0.05 blurred),
-#: and the deadline's target allows a p99 of 5 ms at short budgets.
-HOLES_GRACE = 2e-3
+#: Where the last wave ran late and the blur, or the fill of the holes, no
+#: longer fits the time left, it still runs if it is predicted to end at
+#: most this long after the deadline: what the render returns without it
+#: costs far more than a little time (holes left black: at 20 ms on
+#: ``teapot.nff``, relMSE 0.39 against 0.03-0.05 blurred; the raw estimate
+#: of a film with weight in every pixel: on ``two-spheres.xml``, 0.061-0.121
+#: against 0.023-0.025 blurred), and the deadline's target allows a p99 of
+#: 5 ms at short budgets.
+LATE_GRACE = 2e-3
 
 
 @dataclass
@@ -728,9 +731,8 @@ def finish(requested: str, planned: str, reason: str, tensor: np.ndarray, weight
            blur_spacing: float = blur.DEFAULT_SPACING) -> tuple[np.ndarray, Reconstruction]:
     """Reconstruct the developed film with the planned method, where it
     still fits the time left (the filter with its planned ``levels``, or
-    fewer where only those fit; the blur, on a film with holes, also where
-    it ends within HOLES_GRACE after the deadline; else the unbiased
-    estimate). For ``auto``,
+    fewer where only those fit; the blur also where it ends within
+    LATE_GRACE after the deadline; else the unbiased estimate). For ``auto``,
     each of :func:`fallbacks` in turn, keeping the first that passes: not
     when the noise is too low for a filter to help, the samples too sparse
     for OIDN (which needs a sample in every pixel), or the time left too
@@ -788,29 +790,31 @@ def finish(requested: str, planned: str, reason: str, tensor: np.ndarray, weight
         return costs(method).predict(weights.size) - (time_left - (time.perf_counter() - t0))
 
     def in_time(method) -> bool:
-        """Whether ``method`` (the blur or the fill) is predicted to end by
-        the deadline, or, on a film with holes, within HOLES_GRACE of it."""
-        return lateness(method) <= (HOLES_GRACE if has_holes else 0.0)
+        """Whether ``method`` (the blur or the fill) is predicted to end
+        within LATE_GRACE of the deadline (the fill on a film without
+        holes does nothing)."""
+        return not has_holes and method == "fill" or lateness(method) <= LATE_GRACE
 
-    def filling(method, why):
-        """Run ``method``, which fills the holes; its reason says when it
-        was predicted to end after the deadline (within HOLES_GRACE)."""
-        late = lateness(method) if has_holes else 0.0
+    def late_run(method, why):
+        """Run ``method`` (the blur or the fill); its reason says when it
+        was predicted to end after the deadline (within LATE_GRACE)."""
+        late = lateness(method) if has_holes or method == "blur" else 0.0
         if late > 0:
             why += (f"; run though predicted to end {late * 1e3:.1f} ms after the deadline: "
-                    f"holes left black cost more")
+                    + ("holes left black" if has_holes else "the raw estimate")
+                    + " cost more")
         return run(method)[0], done(method, why)
 
     def unbiased(why: str):
         """The unbiased estimate, its holes filled where that still fits
         (a last wave slower than planned may have taken the fill's time),
-        or ends within HOLES_GRACE of the deadline, at the fill's own pace:
+        or ends within LATE_GRACE of the deadline, at the fill's own pace:
         holes left black cost far more error than a guided method given up
         (at 20 ms on ``teapot.nff``, 0.40 against 0.12 filled), and a
         fill's misfit a few milliseconds."""
-        if has_holes and not in_time("fill"):
+        if not in_time("fill"):
             return run("none")[0], done("none", why + "; no time left to fill the holes")
-        return filling("fill", why)
+        return late_run("fill", why)
 
     def levels_that_fit(method, planned_levels) -> int:
         """How much of ``method`` still fits, now that the last wave's misfit
@@ -841,7 +845,7 @@ def finish(requested: str, planned: str, reason: str, tensor: np.ndarray, weight
         # black, 0.36 and 0.71 against 0.010-0.014 blurred).
         if not in_time("blur"):
             return unbiased(f"{reason}; blur: no time left: the unbiased estimate kept")
-        return filling("blur", reason)
+        return late_run("blur", reason)
     if planned not in GUIDED:
         return run(planned)[0], done(planned, reason)
     if requested != "auto":
