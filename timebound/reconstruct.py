@@ -793,7 +793,7 @@ def finish(requested: str, planned: str, reason: str, tensor: np.ndarray, weight
         """Whether ``method`` (the blur or the fill) is predicted to end
         within LATE_GRACE of the deadline (the fill on a film without
         holes does nothing)."""
-        return not has_holes and method == "fill" or lateness(method) <= LATE_GRACE
+        return (not has_holes and method == "fill") or lateness(method) <= LATE_GRACE
 
     def late_run(method, why):
         """Run ``method`` (the blur or the fill); its reason says when it
