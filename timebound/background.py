@@ -24,6 +24,7 @@ import drjit as dr
 import mitsuba as mi
 import numpy as np
 
+from .analysis import vertex_positions
 
 #: Shapes tested one by one, at most (the test costs a pass over the tiles
 #: per shape); a scene with more keeps every sample.
@@ -137,11 +138,11 @@ def _bounds(scene):
 
 
 def _mesh_bound(shape) -> tuple[list, list]:
-    """The lowest and highest vertex coordinates of a mesh, read from its
-    float32 buffer a coordinate at a time: this runs at every render, and
-    numpy reduces an N x 3 array along its first axis about 15 times slower
-    (0.47 against 0.03 ms for the 6768 vertices of ``teapot.nff``)."""
-    points = np.asarray(shape.vertex_positions_buffer()).reshape(-1, 3)
+    """The lowest and highest vertex coordinates of a mesh, a coordinate at
+    a time: this runs at every render, and numpy reduces an N x 3 array
+    along its first axis about 15 times slower (0.47 against 0.03 ms for
+    the 6768 vertices of ``teapot.nff``)."""
+    points = vertex_positions(shape)
     return ([float(points[:, k].min()) for k in range(3)],
             [float(points[:, k].max()) for k in range(3)])
 

@@ -789,16 +789,20 @@ def finish(requested: str, planned: str, reason: str, tensor: np.ndarray, weight
         its own pace (negative: before it)."""
         return costs(method).predict(weights.size) - (time_left - (time.perf_counter() - t0))
 
+    def late_by(method) -> float:
+        """``lateness`` of the blur or the fill, 0 for the fill on a film
+        without holes (it does nothing there)."""
+        return lateness(method) if has_holes or method == "blur" else 0.0
+
     def in_time(method) -> bool:
         """Whether ``method`` (the blur or the fill) is predicted to end
-        within LATE_GRACE of the deadline (the fill on a film without
-        holes does nothing)."""
-        return (not has_holes and method == "fill") or lateness(method) <= LATE_GRACE
+        within LATE_GRACE of the deadline."""
+        return late_by(method) <= LATE_GRACE
 
     def late_run(method, why):
         """Run ``method`` (the blur or the fill); its reason says when it
         was predicted to end after the deadline (within LATE_GRACE)."""
-        late = lateness(method) if has_holes or method == "blur" else 0.0
+        late = late_by(method)
         if late > 0:
             why += (f"; run though predicted to end {late * 1e3:.1f} ms after the deadline: "
                     + ("holes left black" if has_holes else "the raw estimate")
