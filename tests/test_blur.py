@@ -44,11 +44,37 @@ def test_the_blur_is_the_normalised_gaussian_of_its_definition(shape, samples_pe
     weights[5, 7] = weights[9, 2] = 1.0
     sigma = blur.sigma_for(samples_per_pixel, blur.DEFAULT_SPACING)
     assert blur.level_for(sigma) == (0, sigma)
-    cap = cap_luminance(image, weights > 0, blur.BLUR_CAP_QUANTILE)
+    cap = cap_luminance(image, np.flatnonzero(weights > 0), blur.BLUR_CAP_QUANTILE)
     expected = _normalised_gaussian(image, weights, sigma, blur.RADIUS, cap)
     out = blur.blur(image, weights, samples_per_pixel, blur.DEFAULT_SPACING)
     assert out.shape == image.shape and out.dtype == np.float32
     assert np.allclose(out, expected, rtol=1e-5, atol=1e-6)
+
+
+@pytest.mark.parametrize("shape, samples_per_pixel, spacing", [((61, 83), 0.05, 1.0),
+                                                               ((64, 48), 0.2, 2.0),
+                                                               ((33, 130), 0.01, 1.5)])
+def test_a_blur_pulled_from_the_traced_pixels_is_the_one_pulled_from_the_film(
+        shape, samples_per_pixel, spacing, monkeypatch):
+    """On a level of the pyramid, the cells summed from the traced pixels
+    alone are those the 2x2 pulls make (odd sizes included), and each
+    traced pixel's own value is put back: to float32's rounding, with
+    pixels far above the cap and a channel beyond RGB."""
+    rng = np.random.default_rng(11)
+    weights = ((rng.random(shape) < samples_per_pixel)
+               * rng.uniform(0.2, 1.0, shape)).astype(np.float32)
+    image = (rng.random(shape + (4,)) * (weights > 0)[..., None]).astype(np.float32)
+    traced = np.argwhere(weights > 0)
+    for y, x in traced[:3]:
+        image[y, x, :3] = 40.0
+    assert blur.from_samples(samples_per_pixel, spacing)
+    pulled = blur.blur(image, weights, samples_per_pixel, spacing)
+    monkeypatch.setattr(blur, "FROM_SAMPLES_SPP", 0.0)
+    assert not blur.from_samples(samples_per_pixel, spacing)
+    expected = blur.blur(image, weights, samples_per_pixel, spacing)
+    assert np.allclose(pulled, expected, rtol=1e-5, atol=1e-7)
+    y, x = traced[0]
+    assert pulled[y, x, 0] > 1.0      # (its own value kept, not the cap)
 
 
 @pytest.mark.parametrize("samples_per_pixel", [0.01, 0.06, 0.3, 1.0, 4.0])
@@ -163,6 +189,33 @@ def test_auto_weighs_the_blur_against_the_filter():
     assert reconstruct.plan("auto", 0.01, pixels, models, (0.05,) * 5, blurs)[0] == "filter"
     method, why, _ = reconstruct.plan("auto", 0.01, pixels, models, (0.3,) * 5, blurs)
     assert method == "blur" and "against the filter" in why
+
+
+def test_the_blur_is_reserved_and_timed_by_the_model_of_its_film():
+    """1000 pixels, a pass 10 ms: a 2.5 ms budget leaves time for about 0.2
+    samples a pixel beside the blur from the traced pixels (0.5 ms), which
+    is the model reserved; a 10 ms budget for about 0.95, too many for it,
+    so the blur of the whole film (1 ms) is reserved, with the samples its
+    time leaves. A render's blur of a sparse film teaches the sparse model
+    only."""
+    pixels = 1000
+    models = _models(paths=1e-5, blur=1e-6, blur_sparse=5e-7)
+    kind, seconds, samples = reconstruct.blur_cost(0.0025, pixels, models, 1.0)
+    assert kind == "blur-sparse" and seconds == models(kind).reserve(pixels)
+    assert samples == models("paths").lanes_within(0.0025 - seconds)
+    assert 150 < samples < blur.FROM_SAMPLES_SPP * pixels
+    kind, seconds, samples = reconstruct.blur_cost(0.01, pixels, models, 1.0)
+    assert kind == "blur" and seconds == models(kind).reserve(pixels) > 1e-3
+    assert samples == models("paths").lanes_within(0.01 - seconds) > 800
+    rng = np.random.default_rng(2)
+    sparse = (rng.random((25, 40)) < 0.1).astype(np.float32)
+    tensor = rng.random((25, 40, 3)).astype(np.float32) * sparse[..., None]
+    _, done = reconstruct.finish("blur", "blur", "asked for", tensor, sparse, None, 1.0, models,
+                                 samples_per_pixel=0.1, blur_spacing=1.0)
+    assert done.method == "blur" and set(done.times) == {"blur-sparse"}
+    _, done = reconstruct.finish("blur", "blur", "asked for", tensor, sparse, None, 1.0, models,
+                                 samples_per_pixel=1.0, blur_spacing=1.0)
+    assert set(done.times) == {"blur"}
 
 
 def test_the_planner_reserves_the_blur_and_no_fill():

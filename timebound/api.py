@@ -15,7 +15,7 @@ import numpy as np
 from . import classic
 from .options import RenderOptions
 from .policies import resolve_policy
-from . import gain, planner, reconstruct
+from . import blur, gain, planner, reconstruct
 from .film import warm_up as film_warm_up
 from .report import Report
 from .scheduler import render_scene
@@ -179,12 +179,12 @@ def render(scene, budget: float | None = None, spp: int | None = None, seed: int
                   timeline=output.timeline, raw=output.raw, stats=output.features)
 
 
-def _every_other_pixel_dropped(covered: np.ndarray) -> np.ndarray:
-    """Sample weights of a film's traced pixels (``covered``), every other
-    pixel in raster order dropped: a film with holes, to time a
+def _thinned(covered: np.ndarray, keep_one_in: int = 2) -> np.ndarray:
+    """Sample weights of a film's traced pixels (``covered``), one pixel in
+    ``keep_one_in`` kept in raster order: a film with holes, to time a
     reconstruction on."""
-    weights = covered.astype(np.float32)
-    weights.reshape(-1)[::2] = 0.0
+    weights = np.zeros(covered.shape, np.float32)
+    weights.reshape(-1)[::keep_one_in] = covered.reshape(-1)[::keep_one_in]
     return weights
 
 
@@ -258,24 +258,25 @@ def warmup(scene, **options) -> Report:
             # traced none, a pass does)
             film = (half if half.coverage.any() else
                     render(scene, spp=1, **{**options, "reconstruct": "none"}))
-            weights = _every_other_pixel_dropped(film.coverage)
+            weights = _thinned(film.coverage)
             for _ in range(2):
                 t = time.perf_counter()
                 reconstruct.reconstruct("fill", film.raw, weights, None)
                 fill.update(pixels, time.perf_counter() - t)
     if options.get("reconstruct", "auto") in ("auto", "blur"):
-        # The blur's model, timed here on films of the samples a pixel it
-        # is planned for: a pass, and half of one (every other pixel
-        # dropped; its blur on a level of the pyramid). (Taught by renders
-        # of many samples, on the film itself, it predicted 10 ms at
-        # 512x512 where sparse films take 4-5; by renders of half a pass,
-        # it was refused for lack of time in some and never learnt.)
+        # The blur's two models (:func:`timebound.blur.cost_kind`), timed
+        # here on films of the samples a pixel it is planned for: a pass,
+        # and a half, a quarter and a tenth of one (pixels dropped in
+        # raster order; the blur on a level of the pyramid). (Taught by
+        # renders of many samples, on the film itself, it predicted 10 ms
+        # at 512x512 where sparse films take 4-5; by renders of half a
+        # pass, it was refused for lack of time in some and never learnt.)
         one_pass = render(scene, spp=1, **{**options, "reconstruct": "none"})
         spacing = gain.blur_spacing(id(scene))
-        weights = one_pass.coverage.astype(np.float32)
-        half = _every_other_pixel_dropped(one_pass.coverage)
-        model = planner.cost(id(scene), "blur", pixels)
-        for samples_per_pixel, film_weights in ((1.0, weights), (0.5, half)):
+        for keep_one_in in (1, 2, 4, 10):
+            samples_per_pixel = 1.0 / keep_one_in
+            film_weights = _thinned(one_pass.coverage, keep_one_in)
+            model = planner.cost(id(scene), blur.cost_kind(samples_per_pixel, spacing), pixels)
             for timed in (False, True, True):       # (a first call may compile)
                 t = time.perf_counter()
                 reconstruct.reconstruct("blur", one_pass.raw, film_weights, None,

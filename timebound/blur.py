@@ -56,6 +56,12 @@ MAX_SIGMA = 8.0
 #: Each pixel spreads as if its luminance were at most this quantile of
 #: the traced pixels'.
 BLUR_CAP_QUANTILE = 0.95
+#: Films of at most this many samples a pixel blurred on a level of the
+#: pyramid pull that level from their traced pixels alone: on ``sc98.dat``
+#: at 512x512, 2.5 ms against 3.6 at 0.08 samples a pixel, 3.7 against 3.9
+#: at 0.25 (the pull from the whole film reads every pixel, the scatter of
+#: the traced ones costs more a pixel).
+FROM_SAMPLES_SPP = 0.3
 
 
 def sigma_for(samples_per_pixel: float, spacing: float) -> float:
@@ -86,40 +92,43 @@ def blur(tensor: np.ndarray, weights: np.ndarray, samples_per_pixel: float,
     height, width = weights.shape
     level, sigma = level_for(sigma_for(samples_per_pixel, spacing))
     grids = pyramid_levels(height, width)
-    film = grids[0]
-    rgb = np.ascontiguousarray(tensor[..., :3], np.float32)
-    covered = weights > 0
-    cap = cap_luminance(rgb, covered, BLUR_CAP_QUANTILE)
-    weight = mi.Float(np.ascontiguousarray(weights, np.float32).ravel())
-    colour = dr.unravel(mi.Color3f, mi.Float(rgb.ravel()))
-    capped = colour * cap_scale(mi.luminance(colour), dr.opaque(mi.Float, cap))
+    film, grid = grids[0], grids[level]
+    traced = np.flatnonzero(weights > 0)   # (on the floats: 5x as long)
+    cap = dr.opaque(mi.Float, cap_luminance(tensor, traced, BLUR_CAP_QUANTILE))
     pixel = dr.arange(mi.Int32, film.pixels)
-    packed = pack4(mi.Vector4f(capped.x * weight, capped.y * weight, capped.z * weight, weight),
-                   pixel)
-    for fine, coarse in zip(grids[:level], grids[1:level + 1]):
-        packed = _halved(packed, fine, coarse)
-        dr.eval(packed)
-    grid = grids[level]
+    # The pixel's own value in full: the centre tap weighs 1 in both passes
+    # (on a level of the pyramid, about as much: its cell and those beside
+    # it read back), so its capped share is replaced by its value: ``own``,
+    # what each pixel adds beyond that share, times its weight (``at``:
+    # the pixels it is of; None: all).
+    if from_samples(samples_per_pixel, spacing):
+        packed, own, at = _pulled_from_samples(tensor, weights, traced, cap, film, grid, level)
+    else:
+        packed, own, at = *_pulled(tensor, weights, cap, grids[:level + 1]), None
     falloff = dr.opaque(mi.Float, 0.5 / (sigma * sigma))
     packed = pack4(_pass(packed, grid, falloff, along_rows=True), dr.arange(mi.Int32, grid.pixels))
     dr.eval(packed)
+    scale = dr.opaque(mi.Float, 0.5 ** level)
     if level == 0:      # (the last pass and what follows, one kernel)
         total = _pass(packed, grid, falloff, along_rows=False)
     else:
         packed = pack4(_pass(packed, grid, falloff, along_rows=False),
                        dr.arange(mi.Int32, grid.pixels))
         dr.eval(packed)
-        total = _read_bilinearly(packed, film, grid, dr.opaque(mi.Float, 0.5 ** level), pixel)
-    # The pixel's own value in full: the centre tap weighs 1 in both passes
-    # (on a level of the pyramid, about as much: its cell and those beside
-    # it read back), so its capped share is replaced by its value.
-    own = (colour - capped) * weight
+        total = _read_bilinearly(packed, film, grid, scale, pixel)
     reached = total.w > 0
-    scale = dr.rcp(dr.select(reached, total.w, 1.0))
     out = dr.empty(mi.Float, 3 * film.pixels)
-    dr.scatter(out, mi.Vector3f(total.x + own.x, total.y + own.y, total.z + own.z) * scale,
+    if at is None:
+        total = mi.Vector4f(total.x + own.x, total.y + own.y, total.z + own.z, total.w)
+    dr.scatter(out, mi.Vector3f(total.x, total.y, total.z) * dr.rcp(dr.select(reached, total.w, 1.0)),
                mi.UInt32(pixel))
     dr.eval(out, reached)
+    if at is not None:
+        # (at the traced pixels only, each once: elsewhere it is 0)
+        own *= dr.rcp(_read_bilinearly(packed, film, grid, scale, at).w)
+        dr.scatter_reduce(dr.ReduceOp.Add, out, mi.Vector3f(own.x, own.y, own.z), mi.UInt32(at),
+                          mode=dr.ReduceMode.NoConflicts)
+        dr.eval(out)
     image = out.numpy().reshape(height, width, 3)
     if not dr.all(reached):
         reached = np.array(reached, dtype=np.float32).reshape(height, width)
@@ -128,9 +137,67 @@ def blur(tensor: np.ndarray, weights: np.ndarray, samples_per_pixel: float,
         return image
     result = np.array(tensor, dtype=np.float32, copy=True)
     result[..., :3] = image
-    if not covered.all():
+    if traced.size < weights.size:
         result[..., 3:] = pull_push(np.ascontiguousarray(tensor[..., 3:]), weights)
     return result
+
+
+def from_samples(samples_per_pixel: float, spacing: float) -> bool:
+    """Whether the blur of a film of ``samples_per_pixel`` pulls its level
+    of the pyramid from the traced pixels alone (else from the whole film,
+    level by level): on a level above the film, where at most
+    FROM_SAMPLES_SPP samples a pixel were traced."""
+    level, _ = level_for(sigma_for(samples_per_pixel, spacing))
+    return level > 0 and samples_per_pixel <= FROM_SAMPLES_SPP
+
+
+def cost_kind(samples_per_pixel: float, spacing: float) -> str:
+    """The cost model the blur of such a film is timed by: ``"blur"``, or
+    ``"blur-sparse"`` where it pulls from the traced pixels (the two differ
+    by a third at 512x512: one model of both would mispredict each)."""
+    return "blur-sparse" if from_samples(samples_per_pixel, spacing) else "blur"
+
+
+def _rgb(tensor: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(tensor[..., :3], np.float32).reshape(-1)
+
+
+def _pulled(tensor, weights, cap, grids) -> mi.Float:
+    """The last of ``grids`` (the film first), four floats a cell: capped
+    colour times weight, and weight, summed 2x2 level by level; and each
+    pixel's own share beyond its capped one (see :func:`blur`)."""
+    weight = mi.Float(np.ascontiguousarray(weights, np.float32).ravel())
+    colour = dr.unravel(mi.Color3f, mi.Float(_rgb(tensor)))
+    capped = colour * cap_scale(mi.luminance(colour), cap)
+    packed = pack4(mi.Vector4f(capped.x * weight, capped.y * weight, capped.z * weight, weight),
+                   dr.arange(mi.Int32, grids[0].pixels))
+    for fine, coarse in zip(grids, grids[1:]):
+        packed = _halved(packed, fine, coarse)
+        dr.eval(packed)
+    return packed, (colour - capped) * weight
+
+
+def _pulled_from_samples(tensor, weights, traced: np.ndarray, cap, film, grid, level: int):
+    """The level ``grid`` as :func:`_pulled` makes it (the same sums: a
+    cell holds the 2^level x 2^level pixels below it), added from the
+    ``traced`` pixels alone, which a sparse film holds few of; and their
+    own shares (see :func:`blur`) and indices."""
+    weight = mi.Float(np.ascontiguousarray(weights, np.float32).ravel()[traced])
+    rgb = np.take(tensor.reshape(-1, tensor.shape[-1]), traced, axis=0)[:, :3]
+    colour = dr.unravel(mi.Color3f, mi.Float(np.ascontiguousarray(rgb, np.float32).ravel()))
+    capped = colour * cap_scale(mi.luminance(colour), cap)
+    at = mi.Int32(traced.astype(np.int32))
+    # (a cell of level L holds the pixels whose row and column, shifted
+    # right by L, are its own: a multiply by 2^-L, exact in float32)
+    y, x = film.position(at)
+    shift = dr.opaque(mi.Float, 0.5 ** level)
+    cell = mi.Int32(mi.Float(y) * shift) * grid.opaque_width + mi.Int32(mi.Float(x) * shift)
+    packed = dr.zeros(mi.Float, 4 * grid.pixels)
+    dr.scatter_reduce(dr.ReduceOp.Add, packed,
+                      mi.Vector4f(capped.x * weight, capped.y * weight, capped.z * weight, weight),
+                      mi.UInt32(cell))
+    dr.eval(packed)
+    return packed, (colour - capped) * weight, at
 
 
 def _halved(packed: mi.Float, fine, coarse) -> mi.Float:

@@ -164,6 +164,12 @@ def default_blur_cost() -> LinearCost:
     return LinearCost(fixed=1e-3, per_lane=2.5e-8)
 
 
+def default_blur_sparse_cost() -> LinearCost:
+    # Per pixel: the blur of a sparse film from its traced pixels (renders
+    # of sc98.dat at 20 ms: 2.5 ms at 512x512).
+    return LinearCost(fixed=1e-3, per_lane=1e-8)
+
+
 def default_oidn_cost() -> LinearCost:
     # Per pixel: OIDN's "fast" quality on 2 cores (about 45 ms at 256x256).
     return LinearCost(fixed=5e-4, per_lane=7e-7)

@@ -68,7 +68,7 @@ def pull_push(image: np.ndarray, weights: np.ndarray, capped: bool = False) -> n
     h, w, c = image.shape
     source = mi.Float(np.ascontiguousarray(image, np.float32).ravel())
     weight = mi.Float(np.ascontiguousarray(weights, np.float32).ravel())
-    cap = dr.opaque(mi.Float, cap_luminance(image, covered)) if capped else None
+    cap = dr.opaque(mi.Float, cap_luminance(image, np.flatnonzero(covered))) if capped else None
     levels = pyramid_levels(h, w)
     # Pull: each level holds C planes of colour times weight (the weights
     # summed and clamped to 1), then the weight, so that each push is one
@@ -253,12 +253,11 @@ FILL_CAP_QUANTILE = 0.75
 FILL_CAP_SAMPLE = 1 << 14
 
 
-def cap_luminance(image: np.ndarray, covered: np.ndarray,
+def cap_luminance(image: np.ndarray, traced: np.ndarray,
                   quantile: float = FILL_CAP_QUANTILE) -> float:
     """The ``quantile`` of the luminance of the traced pixels of ``image``
-    (H x W x C; ``covered``: which), from at most about FILL_CAP_SAMPLE of
-    them."""
-    traced = np.flatnonzero(covered)
+    (H x W x C; ``traced``: their flat indices), from at most about
+    FILL_CAP_SAMPLE of them."""
     sample = traced[::max(1, traced.size // FILL_CAP_SAMPLE)]
     # (np.take: a fancy index with a slice beside it took 3-5 times as long)
     luminance = np.take(image.reshape(-1, image.shape[-1]), sample, axis=0)[:, :3] @ LUMINANCE

@@ -18,7 +18,7 @@ import math
 from dataclasses import dataclass
 
 from .costmodel import (LinearCost, default_develop_cost, default_filter_cost,
-                        default_blur_cost, default_filter_holes_cost, default_filter_level_cost,
+                        default_blur_cost, default_blur_sparse_cost, default_filter_holes_cost, default_filter_level_cost,
                         default_oidn_cost,
                         default_fill_cost, default_path_cost, default_wave_cost)
 
@@ -71,7 +71,7 @@ _costs: dict[tuple, LinearCost] = {}
 #: 512x512 film moved the prediction for a 128x128 one from 3.7 to 2.2 ms.)
 _SCENE_FREE = {"filter": default_filter_cost, "filter-level": default_filter_level_cost,
                "filter-holes": default_filter_holes_cost, "oidn": default_oidn_cost,
-               "blur": default_blur_cost}
+               "blur": default_blur_cost, "blur-sparse": default_blur_sparse_cost}
 
 
 def film_key(pixels: int) -> tuple:
@@ -155,7 +155,8 @@ class Planner:
         # the blur planned run after it, at every render, the filter less
         # the levels planned left out.
         methods = (reconstruction,) if isinstance(reconstruction, str) else tuple(reconstruction)
-        self.fill = cost(scene_key, "fill") if methods not in (("none",), ("blur",)) else None
+        self.fill = (cost(scene_key, "fill") if methods not in (("none",), ("blur",), ("blur-sparse",))
+                     else None)
         self.guided = [self.cost(m).less(self.cost("filter-level"), filter_levels_left_out)
                        if m == "filter" else self.cost(m) for m in methods if m in _SCENE_FREE]
         self.fills_holes = "filter" in methods

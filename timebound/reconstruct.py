@@ -242,6 +242,18 @@ class _BlurPlan:
                 f"measured on this scene), against {against}")
 
 
+def blur_cost(budget: float, pixels: int, costs, spacing: float) -> tuple[str, float, int]:
+    """The blur's cost model for a render of ``budget`` (its kind, by the
+    samples a pixel the rest of the budget traces: :func:`timebound.blur.cost_kind`),
+    the seconds it reserves and those samples."""
+    for kind in ("blur-sparse", "blur"):
+        cost = costs(kind).reserve(pixels)
+        samples = costs("paths").lanes_within(budget - cost)
+        if blur.cost_kind(samples / pixels, spacing) == kind:
+            break
+    return kind, cost, samples
+
+
 def _blur_plan(budget: float, pixels: int, costs, measured) -> _BlurPlan | None:
     """The blur, where it was measured on the scene, fits FILTER_SHARE of
     the budget and leaves at most BLUR_MAX_SPP samples a pixel; else None.
@@ -249,10 +261,9 @@ def _blur_plan(budget: float, pixels: int, costs, measured) -> _BlurPlan | None:
     pixel (:meth:`timebound.gain.BlurGain.at`)."""
     if measured is None:
         return None
-    cost = costs("blur").reserve(pixels)
+    _, cost, samples = blur_cost(budget, pixels, costs, measured.spacing)
     if cost > FILTER_SHARE * budget:
         return None
-    samples = costs("paths").lanes_within(budget - cost)
     if samples <= 0 or samples > BLUR_MAX_SPP * pixels:
         return None
     share = min(1.0, max(GAIN_FLOOR, GAIN_MARGIN * measured.at(samples / pixels)))
@@ -775,7 +786,7 @@ def finish(requested: str, planned: str, reason: str, tensor: np.ndarray, weight
         _oidn_ready_now(method)
         seconds = time.perf_counter() - t + (t_inputs if method in GUIDED else 0.0)
         if ran in (None, LEVELS):   # (a shortened filter's time is not the whole one's)
-            times[method] = seconds
+            times[model(method)] = seconds
         if method == "filter" and holes and ran is not None:
             # What filling its holes added to the filter's model of the
             # levels run (none ran on a film without samples): the model
@@ -784,10 +795,15 @@ def finish(requested: str, planned: str, reason: str, tensor: np.ndarray, weight
                 0.0, seconds - shortened_filter(costs, ran).predict(weights.size))
         return image, change, ran
 
+    def model(method) -> str:
+        """The cost model that times ``method`` (the blur's, by its film)."""
+        return blur.cost_kind(samples_per_pixel, blur_spacing) if method == "blur" else method
+
     def lateness(method) -> float:
         """How long after the deadline ``method`` is predicted to end, at
         its own pace (negative: before it)."""
-        return costs(method).predict(weights.size) - (time_left - (time.perf_counter() - t0))
+        return (costs(model(method)).predict(weights.size)
+                - (time_left - (time.perf_counter() - t0)))
 
     def late_by(method) -> float:
         """``lateness`` of the blur or the fill, 0 for the fill on a film

@@ -228,6 +228,12 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
                                                      gain.measured_blur(id(scene)))
     kernel = reconstruct.film_kernel(film.rfilter())
     guided = method in reconstruct.GUIDED
+    # What the planner reserves time for: the methods tried in turn, the
+    # blur by the model of its cost on the film the budget is predicted to trace.
+    reserved = reconstruct.fallbacks(options.reconstruct, method)
+    if method == "blur" and deadline != math.inf:
+        reserved = (reconstruct.blur_cost(budget, width * height, costs,
+                                          gain.blur_spacing(id(scene)))[0],)
     needs_stats = getattr(policy, "needs_stats", False)
     stats = (PixelStats(width, height, film.crop_offset(), primary=guided)
              if guided or needs_stats else None)
@@ -236,7 +242,7 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
     planner = Planner(id(scene), options.shadows, capacity, largest_wave, deadline,
                       whole_paths=getattr(policy, "whole_paths", False), pixels=width * height,
                       later_pass=policy.later_pass,
-                      reconstruction=reconstruct.fallbacks(options.reconstruct, method),
+                      reconstruction=reserved,
                       filter_levels_left_out=reconstruct.LEVELS - filter_levels,
                       features=("" if stats is None else
                                 "features" if stats.records_primary else "moments"),
