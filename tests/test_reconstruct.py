@@ -9,6 +9,7 @@ import pytest
 import mitsuba as mi
 import timebound
 from timebound import metrics, reconstruct
+from timebound.film import block_weight
 from timebound.integrators.features import LUMINANCE
 from timebound.planner import Planner, cost, film_key, forget
 
@@ -548,6 +549,27 @@ def test_the_film_is_covered_once_every_pixel_has_weight():
         pos = mi.Point2f(x.ravel() + 0.5, y.ravel() + 0.5)
         block.put(pos, mi.Color0f(), mi.Color3f(1.0), 1.0, 1.0, True)
         assert block_covers_film(block, 8, 6) == covered
+
+
+@pytest.mark.parametrize("rfilter", [{"type": "box"}, {"type": "tent"}, {"type": "gaussian"},
+                                     {"type": "gaussian", "stddev": 1.3}])
+def test_one_sample_reaches_at_most_its_footprint(rfilter):
+    """The bound that spares the coverage check of sparse waves: samples
+    at random positions (on pixel edges and centres too) each give weight
+    to at most sample_footprint pixels, and some reach that many at least
+    a quarter of it (a bound that says nothing would spare nothing)."""
+    from timebound.film import sample_footprint
+    film = mi.load_dict({"type": "hdrfilm", "width": 16, "height": 16, "rfilter": rfilter})
+    bound = sample_footprint(film.rfilter())
+    rng = np.random.default_rng(4)
+    positions = np.concatenate([rng.uniform(4, 12, (40, 2)), [[8.0, 8.0], [8.5, 8.5], [8.0, 8.5]]])
+    reached = []
+    for x, y in positions:
+        film.prepare([])
+        block = film.create_block()
+        block.put(mi.Point2f(float(x), float(y)), mi.Color0f(), mi.Color3f(1.0), 1.0, 1.0, True)
+        reached.append(int((block_weight(block, 16, 16).numpy() > 0).sum()))
+    assert max(reached) <= bound and max(reached) >= bound / 4
 
 
 def test_auto_refuses_a_reconstruction_that_moves_the_image_more_than_the_noise(monkeypatch):

@@ -15,6 +15,7 @@ without bound, one made too dark at most about one.
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass
 
 import drjit as dr
@@ -41,6 +42,13 @@ def block_covers_film(block, width: int, height: int) -> bool:
     A filter wider than a pixel covers the film long before every pixel has
     a sample of its own."""
     return bool(dr.all(block_weight(block, width, height).array > 0))
+
+
+def sample_footprint(rfilter) -> int:
+    """The most pixels that one sample's weight reaches through the film's
+    reconstruction filter (of radius r: pixel centres within r of it, at
+    most floor(2r) + 1 of them along each axis)."""
+    return (math.floor(2 * rfilter.radius()) + 1) ** 2
 
 
 def pull_push(image: np.ndarray, weights: np.ndarray, capped: bool = False) -> np.ndarray:

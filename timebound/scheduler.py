@@ -22,7 +22,7 @@ import numpy as np
 
 from .analysis import allowed_switches, analyze
 from .background import single_sample_pixels
-from .film import block_covers_film, block_weight, coverage
+from .film import block_covers_film, block_weight, coverage, sample_footprint
 from .planner import WHOLE_PATHS, Planner, costs_of
 from .planner import cost as planner_cost
 from . import frozen, gain, machine, reconstruct
@@ -267,6 +267,10 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
                                          gain.blur_spacing(id(scene)))
         return settled, raw, weights, image, done
 
+    # With fewer samples than the film's pixels over those one sample
+    # reaches, the film has holes: the check of each wave (0.3 ms at
+    # 512x512) is not made.
+    footprint = sample_footprint(film.rfilter())
     kernels = _KernelLog()
     next_rank = 0
     with _Interrupt() as interrupt, kernels:
@@ -305,7 +309,8 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
             planner.observe(result.camera + result.bounce, result.finished)
             next_rank += result.camera
             _record_wave(report, result, seconds)
-            if planner.has_deadline and not planner.covered and next_rank < width * height:
+            if (planner.has_deadline and not planner.covered
+                    and width * height / footprint <= next_rank < width * height):
                 planner.covered = block_covers_film(block, width, height)
             paused = 0.0
             if pending_snapshots and time.perf_counter() - start >= pending_snapshots[0]:
