@@ -176,6 +176,12 @@ def test_auto_plans_the_blur_where_its_expected_error_is_the_least():
     dense = _models(paths=1e-6, paths_features=1e-4, filter=4e-6, fill=1.5e-6, blur=1.5e-6,
                     oidn=1.0)                    # 8.5 samples a pixel
     assert reconstruct.plan("auto", 0.01, pixels, dense, None, helps)[0] == "fill"
+    # Measured at more samples a pixel too, the blur is weighed there: as
+    # good at 4 samples as at 1, it is planned; growing fast, not.
+    flat = gain.Growth(filter=(1.0,) * 5, blur=0.2)
+    assert reconstruct.plan("auto", 0.01, pixels, dense, None, helps, flat)[0] == "blur"
+    steep = gain.Growth(filter=(1.0,) * 5, blur=0.8)       # with the margin, 1.2
+    assert reconstruct.plan("auto", 0.01, pixels, dense, None, helps, steep)[0] == "fill"
 
 
 def test_auto_weighs_the_blur_against_the_filter():

@@ -228,6 +228,9 @@ def test_warm_up_measures_the_guided_methods_at_the_films_size():
         measured = gain.measured(id(scene))
         assert len(measured) == reconstruct.LEVELS and all(g >= 0 for g in measured)
         assert gain.measured_blur(id(scene)) is not None
+        growth = gain.measured_growth(id(scene))
+        assert len(growth.filter) == reconstruct.LEVELS and growth.blur >= 0
+        assert (growth.oidn is not None) == reconstruct.oidn_available()
     finally:
         forget(id(scene))
         gain.forget(id(scene))
@@ -248,6 +251,28 @@ def test_the_filters_gain_is_measured_from_three_films():
         assert gain.measured("three films") == measured
     finally:
         gain.forget("three films")
+
+
+def test_the_shares_measured_at_more_samples_grow():
+    """On the Cornell box, a reconstruction's bias stays while the noise
+    falls: at GROWTH_SPP samples a pixel the filter with five levels keeps
+    a larger share of fill's error than at one, and so does OIDN."""
+    from timebound import gain
+    scene = shipped("cornell-box.xml", res=48, spp=4)
+    films = [timebound.render(scene, spp=1, seed=seed, reconstruct="filter")
+             for seed in (1, 2, 3)]
+    more = [timebound.render(scene, spp=gain.GROWTH_SPP, seed=seed, reconstruct="filter")
+            for seed in (4, 5)]
+    kernel = reconstruct.film_kernel(scene.sensors()[0].film().rfilter())
+    try:
+        at_one = gain.calibrate("five films", films, kernel, more)
+        growth = gain.measured_growth("five films")
+        assert at_one[-1] < growth.filter[-1] < 1.0
+        if reconstruct.oidn_available():
+            assert growth.oidn[0] < growth.oidn[1]
+    finally:
+        gain.forget("five films")
+    assert gain.measured_growth("five films") is None
 
 
 def test_the_noise2noise_gain_is_the_share_of_the_error_a_reconstruction_keeps():
@@ -393,6 +418,52 @@ def test_auto_plans_the_filter_only_with_time_for_its_samples_and_their_holes():
     slower_fill = _models(paths=1e-5, filter=4e-6, fill=4e-6, oidn=1.0)
     method, why, _ = reconstruct.plan("auto", 0.01, pixels, slower_fill)
     assert method == "fill" and "would not trace 0.25 samples a pixel" in why
+
+
+def test_a_share_grows_along_the_line_between_the_two_measured():
+    """A bias that stays over a noise that falls: the share at one sample a
+    pixel, the one at GROWTH_SPP from there on, the line between them."""
+    from timebound.gain import GROWTH_SPP, grown
+    assert grown(0.1, 0.4, 0.5) == 0.1 and grown(0.1, 0.4, 1.0) == 0.1
+    assert grown(0.1, 0.4, GROWTH_SPP) == pytest.approx(0.4)
+    assert grown(0.1, 0.4, 1 + (GROWTH_SPP - 1) / 3) == pytest.approx(0.2)
+    assert grown(0.1, 0.4, 10 * GROWTH_SPP) == pytest.approx(0.4)
+    assert grown(0.4, 0.1, 1 + (GROWTH_SPP - 1) / 2) == pytest.approx(0.25)
+
+
+def test_the_filters_gain_grows_with_the_samples_as_measured():
+    from timebound.gain import Growth
+    growth = Growth(filter=(0.2,) * reconstruct.LEVELS, blur=0.1)
+    measured = (0.1,) * reconstruct.LEVELS
+    margin = reconstruct.GAIN_MARGIN
+    assert reconstruct.filter_gain(5, 1.0, measured, growth) == pytest.approx(margin * 0.1)
+    assert reconstruct.filter_gain(5, 4.0, measured, growth) == pytest.approx(margin * 0.2)
+    assert reconstruct.filter_gain(5, 2.5, measured, growth) == pytest.approx(margin * 0.15)
+    assert reconstruct.filter_gain(5, 7.0, measured, growth) == pytest.approx(margin * 0.2)
+    assert reconstruct.filter_gain(5, 7.0, measured) == pytest.approx(margin * 0.1)
+
+
+def test_auto_weighs_oidn_by_its_measured_share():
+    """A 0.1 s budget, 1000 pixels, a pass 10 ms: OIDN (20 ms) and the
+    filter that backs it (4 ms) leave time for about 7.6 samples a pixel,
+    the filter alone for about 9.6. Measured
+    to leave 0.05 of fill's error (0.075 with the margin) where the filter
+    leaves 0.2 (0.3), OIDN is planned; measured at 0.5 (0.75), the filter,
+    saying why. Not measured, OIDN fits 30% of the budget: planned."""
+    from timebound.gain import Growth
+    if not reconstruct.oidn_available():
+        pytest.skip("pyoidn is not installed")
+    pixels = 1000
+    models = _models(paths=1e-5, filter=4e-6, fill=1e-6, blur=1.0, oidn=2e-5)
+    filter_gain = (0.2,) * reconstruct.LEVELS
+    good = Growth(filter=filter_gain, blur=1.0, oidn=(0.05, 0.05))
+    method, why, _ = reconstruct.plan("auto", 0.1, pixels, models, filter_gain, None, good)
+    assert method == "oidn" and "less error than filter" in why
+    poor = Growth(filter=filter_gain, blur=1.0, oidn=(0.5, 0.5))
+    method, why, _ = reconstruct.plan("auto", 0.1, pixels, models, filter_gain, None, poor)
+    assert method == "filter" and "more error than filter" in why
+    method, why, _ = reconstruct.plan("auto", 0.1, pixels, models, filter_gain)
+    assert method == "oidn" and "fit 30%" in why
 
 
 def test_the_filters_gain_fades_on_sparse_films():

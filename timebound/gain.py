@@ -24,6 +24,14 @@ widths, on the films as they are and on a quarter of their pixels (those
 a pass cut short would trace first): there its share is of the error of
 ``fill`` from the same pixels, whose own error against the reference is
 d(fill(x), y) less the noise of y.
+
+A share measured at one sample a pixel does not hold at many: a
+reconstruction's error is its bias, which more samples leave as it is,
+plus the share of the noise it keeps, which falls as fill's error does,
+so its share of fill's error grows with the samples (OIDN on the Cornell
+box: 0.09 at one sample a pixel, 0.43 at 12). Two more films, of
+GROWTH_SPP samples a pixel, measure each method again there (OIDN at one
+sample a pixel too), and :func:`grown` draws the line between the two.
 """
 
 from __future__ import annotations
@@ -41,11 +49,41 @@ CALIBRATION_FILMS = 3
 
 #: The samples a pixel of the sparse films that measure the blur.
 SPARSE_SPP = 0.25
+#: Samples a pixel of the two films that measure how each share grows.
+GROWTH_SPP = 4
 
 #: The gain measured on each scene, per number of levels (1 to LEVELS).
 _measured: dict = {}
 #: The blur's, as a BlurGain.
 _measured_blur: dict = {}
+#: Each method's at GROWTH_SPP, as a Growth.
+_growth: dict = {}
+
+
+@dataclass(frozen=True)
+class Growth:
+    """The shares of fill's error measured on a scene at GROWTH_SPP samples
+    a pixel: the filter's per number of levels, the blur's (at the width
+    kept), and OIDN's at one sample a pixel and at GROWTH_SPP (None without
+    pyoidn)."""
+
+    filter: tuple
+    blur: float
+    oidn: tuple | None = None
+
+
+def grown(at_one: float, at_more: float, samples_per_pixel: float) -> float:
+    """A share at ``samples_per_pixel`` from the shares measured at one and
+    at GROWTH_SPP: the line between the two (a bias that stays, over a
+    noise that falls, is a share that grows in proportion to the samples),
+    and beyond GROWTH_SPP the share measured there. (The filter and OIDN
+    smooth less where the noise is lower, so their bias fades: drawn on,
+    the line would refuse them at long budgets where they still gain.)"""
+    if samples_per_pixel <= 1.0:
+        return at_one
+    if samples_per_pixel >= GROWTH_SPP:
+        return at_more
+    return at_one + (at_more - at_one) * (samples_per_pixel - 1.0) / (GROWTH_SPP - 1)
 
 
 @dataclass(frozen=True)
@@ -89,16 +127,21 @@ def measure(scene, **options) -> tuple:
     films = [render(scene, spp=CALIBRATION_SPP,
                     **{**options, "reconstruct": "filter", "seed": 1 + seed})
              for seed in range(CALIBRATION_FILMS)]
+    more = [render(scene, spp=GROWTH_SPP,
+                   **{**options, "reconstruct": "filter", "seed": 1 + CALIBRATION_FILMS + seed})
+            for seed in range(2)]
     return calibrate(id(scene), films,
-                     reconstruct.film_kernel(scene.sensors()[0].film().rfilter()))
+                     reconstruct.film_kernel(scene.sensors()[0].film().rfilter()), more)
 
 
-def calibrate(scene_key, films: list, kernel: np.ndarray | None = None) -> tuple:
+def calibrate(scene_key, films: list, kernel: np.ndarray | None = None,
+              more: list | None = None) -> tuple:
     """Measure the filter's gain on a scene from CALIBRATION_FILMS renders
     (:class:`timebound.api.Result`, ``reconstruct='filter'``, dense, seeds
     independent), at every number of levels (each film of the pair filtered,
     against the other; the mean of both), and keep it for ``scene_key``; the
-    blur's too (:func:`calibrate_blur`)."""
+    blur's too (:func:`calibrate_blur`); and from ``more``, two such renders
+    of GROWTH_SPP samples a pixel, each method's :class:`Growth`."""
     from . import reconstruct
 
     def filtering(film):
@@ -111,12 +154,49 @@ def calibrate(scene_key, films: list, kernel: np.ndarray | None = None) -> tuple
     filter_x, filter_y = filtering(x), filtering(y)
     image = np.maximum(filtering(z)(1), 0.0)
     calibrate_blur(scene_key, films, image)
-    rgb_x, rgb_y = x.raw[..., :3], y.raw[..., :3]
-    gains = [0.5 * (noise2noise_gain(filter_x(levels), rgb_x, rgb_y, image)
-                    + noise2noise_gain(filter_y(levels), rgb_y, rgb_x, image))
-             for levels in range(1, reconstruct.LEVELS + 1)]
-    _measured[scene_key] = tuple(max(0.0, g) for g in gains)
+    _measured[scene_key] = tuple(pair_share(filter_x(levels), filter_y(levels), x, y, image)
+                                 for levels in range(1, reconstruct.LEVELS + 1))
+    if more is not None:
+        _growth[scene_key] = _calibrate_growth(filtering, more, (x, y), image, kernel,
+                                               _measured_blur[scene_key].spacing)
     return _measured[scene_key]
+
+
+def _calibrate_growth(filtering, more: list, films: tuple, image: np.ndarray, kernel,
+                      spacing: float) -> Growth:
+    """Each method's share of fill's error on the two films ``more`` of
+    GROWTH_SPP samples a pixel, and OIDN's on the two ``films`` of one as
+    well (:func:`pair_share`)."""
+    from . import blur, reconstruct
+
+    def denoised(film):
+        guides = reconstruct.Guides(film.raw[..., :3], film.stats, kernel)
+        return reconstruct.reconstruct("oidn", film.raw, film.coverage.astype(np.float32),
+                                       guides, kernel)[0][..., :3]
+
+    def blurred(film):
+        return blur.blur(film.raw, film.coverage.astype(np.float32), GROWTH_SPP, spacing)[..., :3]
+    a, b = more
+    filter_a, filter_b = filtering(a), filtering(b)
+    filter_shares = tuple(pair_share(filter_a(levels), filter_b(levels), a, b, image)
+                          for levels in range(1, reconstruct.LEVELS + 1))
+    oidn = None
+    if reconstruct.oidn_available():
+        x, y = films
+        oidn = (pair_share(denoised(x), denoised(y), x, y, image),
+                pair_share(denoised(a), denoised(b), a, b, image))
+    return Growth(filter_shares, pair_share(blurred(a), blurred(b), a, b, image), oidn)
+
+
+def pair_share(reconstructed_a: np.ndarray, reconstructed_b: np.ndarray, a, b,
+               image: np.ndarray) -> float:
+    """The share of fill's error that a reconstruction keeps, from two
+    renders ``a`` and ``b`` of independent seeds, each reconstructed (RGB),
+    against the other (:func:`noise2noise_gain`): the mean of both, at
+    least 0."""
+    rgb_a, rgb_b = a.raw[..., :3], b.raw[..., :3]
+    return max(0.0, 0.5 * (noise2noise_gain(reconstructed_a, rgb_a, rgb_b, image)
+                           + noise2noise_gain(reconstructed_b, rgb_b, rgb_a, image)))
 
 
 def calibrate_blur(scene_key, films: list, image: np.ndarray) -> BlurGain:
@@ -173,6 +253,12 @@ def measured_blur(scene_key) -> BlurGain | None:
     return _measured_blur.get(scene_key)
 
 
+def measured_growth(scene_key) -> Growth | None:
+    """Each method's share measured on the scene at GROWTH_SPP; None where
+    it was not."""
+    return _growth.get(scene_key)
+
+
 def blur_spacing(scene_key) -> float:
     """The blur's width on the scene, in sample spacings: the one measured,
     else the blur's default."""
@@ -184,3 +270,4 @@ def blur_spacing(scene_key) -> float:
 def forget(scene_key) -> None:
     _measured.pop(scene_key, None)
     _measured_blur.pop(scene_key, None)
+    _growth.pop(scene_key, None)

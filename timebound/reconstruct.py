@@ -146,17 +146,21 @@ def oidn_available() -> bool:
 
 
 def plan(requested: str, budget: float | None, pixels: int, costs,
-         measured_gain: tuple | None = None, measured_blur=None) -> tuple[str, str, int]:
+         measured_gain: tuple | None = None, measured_blur=None,
+         growth=None) -> tuple[str, str, int]:
     """The method a render prepares for, why, and the filter's levels.
     ``costs(kind)`` gives the cost model of a method (seconds against
     pixels) or of a wave of whole paths (seconds against camera samples);
     ``measured_gain``: the filter's gain measured on the scene, per number
     of levels (:func:`timebound.gain.measured`); ``measured_blur``: the
-    blur's (:func:`timebound.gain.measured_blur`). Where the whole filter
-    does not fit, ``auto`` plans the most levels of it that do (each lowers
-    the error: see LEVELS); the blur, where its expected error is lower
-    than the filter's or fill's (each a share of fill's error from the
-    samples its time leaves, over those samples)."""
+    blur's (:func:`timebound.gain.measured_blur`); ``growth``: each one's
+    measured at more samples (:func:`timebound.gain.measured_growth`).
+    Where the whole filter does not fit, ``auto`` plans the most levels of
+    it that do (each lowers the error: see LEVELS); the blur, where its
+    expected error is lower than the filter's or fill's (each a share of
+    fill's error from the samples its time leaves, over those samples);
+    OIDN where it fits, and where its share was measured, only where its
+    expected error is the lowest."""
     if requested != "auto":
         if requested == "oidn" and not oidn_available():
             raise ValueError("reconstruct: 'oidn' needs the pyoidn package "
@@ -176,16 +180,45 @@ def plan(requested: str, budget: float | None, pixels: int, costs,
             samples = costs(waves).lanes_within(budget - guided_cost
                                                 - costs(holes).reserve(pixels))
         return samples
+    # Weighed by its measured share, OIDN may take as much of the budget
+    # as the filter, and its samples are those the time of the filter that
+    # backs it (fallbacks) leaves too; else OIDN_SHARE, the rest for rays.
+    weighed = growth is not None and growth.oidn is not None
+    oidn_budget_share = FILTER_SHARE if weighed else OIDN_SHARE
+    backup = shortened_filter(costs, LEVELS).reserve(pixels) if weighed else 0.0
+    why_not = None
     if not oidn_available():
         why_not = "pyoidn is not installed"
-    elif oidn_cost > OIDN_SHARE * budget:
-        why_not = f"OIDN's {oidn_cost * 1e3:.1f} ms did not fit {OIDN_SHARE:.0%} of the budget"
-    elif samples_after(oidn_cost) < OIDN_MIN_SPP * pixels:
+    elif oidn_cost > oidn_budget_share * budget:
+        why_not = (f"OIDN's {oidn_cost * 1e3:.1f} ms did not fit {oidn_budget_share:.0%} of the "
+                   f"budget")
+    elif samples_after(oidn_cost + backup) < OIDN_MIN_SPP * pixels:
         why_not = (f"the time left after OIDN's {oidn_cost * 1e3:.1f} ms would not trace "
                    f"{OIDN_MIN_SPP} samples a pixel")
-    else:
+    elif not weighed:
         return "oidn", (f"OIDN's predicted {oidn_cost * 1e3:.1f} ms fit {OIDN_SHARE:.0%} of "
                         f"the budget, with time for {OIDN_MIN_SPP}+ samples a pixel"), LEVELS
+    method, reason, levels, expected = _plan_without_oidn(budget, pixels, costs, samples_after,
+                                                          measured_gain, measured_blur, growth)
+    if why_not is None:
+        from .gain import grown
+        oidn_samples = samples_after(oidn_cost + backup)
+        share = min(1.0, max(GAIN_FLOOR, GAIN_MARGIN * grown(*growth.oidn,
+                                                             oidn_samples / pixels)))
+        oidn_why = (f"OIDN's predicted {oidn_cost * 1e3:.1f} ms leave time for {oidn_samples} "
+                    f"samples, from which it leaves up to {share:.2f} of fill's error (as "
+                    f"measured on this scene)")
+        if share / oidn_samples <= expected:
+            return "oidn", f"{oidn_why}: less error than {method} ({reason})", LEVELS
+        why_not = f"{oidn_why}: more error than {method}"
+    return method, f"{reason}; {why_not}", levels
+
+
+def _plan_without_oidn(budget: float, pixels: int, costs, samples_after, measured_gain,
+                       measured_blur, growth) -> tuple[str, str, int, float]:
+    """:func:`plan`'s choice between the filter, the blur and fill (see
+    there), and its expected error: the share of fill's error it leaves,
+    over the samples its time leaves."""
     fill_samples = samples_after(0.0, waves="paths")
     measured_on = " (as measured on this scene)" if measured_gain else ""
 
@@ -197,33 +230,33 @@ def plan(requested: str, budget: float | None, pixels: int, costs,
         if samples < FILTER_MIN_SPP * pixels:
             return (f"the time left after the filter's {filter_cost * 1e3:.1f} ms "
                     f"{with_levels} would not trace {FILTER_MIN_SPP:g} samples a pixel")
-        gain = filter_gain(levels, samples / pixels, measured_gain)
+        gain = filter_gain(levels, samples / pixels, measured_gain, growth)
         if samples <= gain * fill_samples:
             return (f"the filter would cost more error than it removes: {with_levels} it "
                     f"leaves time for {samples} samples, fill for {fill_samples}, and "
                     f"{with_levels} it leaves up to {gain:.2f} of fill's error from the "
                     f"same samples{measured_on}")
         return None
-    blurring = _blur_plan(budget, pixels, costs, measured_blur)
+    blurring = _blur_plan(budget, pixels, costs, measured_blur, growth)
     for levels in range(LEVELS, 0, -1):
         filter_cost = shortened_filter(costs, levels).reserve(pixels)
         samples = samples_after(filter_cost, holes="filter-holes")
         why = refusal(levels, filter_cost, samples)
         if why is None:
-            gain = filter_gain(levels, samples / pixels, measured_gain)
+            gain = filter_gain(levels, samples / pixels, measured_gain, growth)
             if blurring is not None and blurring.share / blurring.samples < gain / samples:
-                return "blur", (f"{blurring.why(f'the filter {gain:.2f} of it from {samples}')}; "
-                                f"{why_not}"), LEVELS
+                return ("blur", blurring.why(f"the filter {gain:.2f} of it from {samples}"),
+                        LEVELS, blurring.share / blurring.samples)
             of_levels = "" if levels == LEVELS else f" with {levels} of {LEVELS} levels"
             return "filter", (f"the filter's predicted {filter_cost * 1e3:.1f} ms{of_levels} fit "
-                              f"{FILTER_SHARE:.0%} of the budget, for up to "
-                              f"{filter_gain(levels, 1.0, measured_gain):.2f} of fill's error"
-                              f"{measured_on}; {why_not}"), levels
+                              f"{FILTER_SHARE:.0%} of the budget, for up to {gain:.2f} of "
+                              f"fill's error from {samples} samples{measured_on}"), levels, \
+                gain / samples
     if blurring is not None and blurring.share / blurring.samples < 1.0 / max(fill_samples, 1):
-        return "blur", (f"{blurring.why(f'fill all of it from {fill_samples}')}; {why}; "
-                        f"{why_not}"), LEVELS
+        return ("blur", f"{blurring.why(f'fill all of it from {fill_samples}')}; {why}", LEVELS,
+                blurring.share / blurring.samples)
     # (The last level tried is the cheapest: why even that one was refused.)
-    return "fill", f"{why}; {why_not}", LEVELS
+    return "fill", why, LEVELS, 1.0 / max(fill_samples, 1)
 
 
 @dataclass
@@ -254,32 +287,43 @@ def blur_cost(budget: float, pixels: int, costs, spacing: float) -> tuple[str, f
     return kind, cost, samples
 
 
-def _blur_plan(budget: float, pixels: int, costs, measured) -> _BlurPlan | None:
+def _blur_plan(budget: float, pixels: int, costs, measured, growth=None) -> _BlurPlan | None:
     """The blur, where it was measured on the scene, fits FILTER_SHARE of
-    the budget and leaves at most BLUR_MAX_SPP samples a pixel; else None.
-    Its share is GAIN_MARGIN times the one measured at the film's samples a
-    pixel (:meth:`timebound.gain.BlurGain.at`)."""
+    the budget and leaves at most BLUR_MAX_SPP samples a pixel (any number,
+    where ``growth`` measured it at more); else None. Its share is
+    GAIN_MARGIN times the one measured at the film's samples a pixel
+    (:meth:`timebound.gain.BlurGain.at`, and beyond one sample a pixel
+    :func:`timebound.gain.grown`)."""
+    from .gain import grown
     if measured is None:
         return None
     _, cost, samples = blur_cost(budget, pixels, costs, measured.spacing)
     if cost > FILTER_SHARE * budget:
         return None
-    if samples <= 0 or samples > BLUR_MAX_SPP * pixels:
+    if samples <= 0 or (growth is None and samples > BLUR_MAX_SPP * pixels):
         return None
-    share = min(1.0, max(GAIN_FLOOR, GAIN_MARGIN * measured.at(samples / pixels)))
+    at = (measured.at(samples / pixels) if growth is None else
+          grown(measured.at(1.0), growth.blur, samples / pixels) if samples > pixels else
+          measured.at(samples / pixels))
+    share = min(1.0, max(GAIN_FLOOR, GAIN_MARGIN * at))
     return _BlurPlan(cost, samples, share)
 
 
-def filter_gain(levels: int, spp: float, measured: tuple | None = None) -> float:
+def filter_gain(levels: int, spp: float, measured: tuple | None = None,
+                growth=None) -> float:
     """The largest share of fill's error that the filter with ``levels``
     levels is expected to leave on a film of ``spp`` camera samples a
     pixel: from FILTER_FULL_SPP, GAIN_MARGIN times the gain ``measured`` on
-    the scene (:mod:`timebound.gain`), else FILTER_GAIN; below, nearer 1 as
-    the film thins out, with the square of the share of FILTER_FULL_SPP
-    traced (an envelope over every sparser film of filter-levels, which
-    that study checks)."""
-    full = (FILTER_GAIN[levels - 1] if not measured else
-            min(1.0, max(GAIN_FLOOR, GAIN_MARGIN * measured[levels - 1])))
+    the scene (:mod:`timebound.gain`; beyond one sample a pixel, grown as
+    measured by ``growth``: :func:`timebound.gain.grown`), else FILTER_GAIN;
+    below, nearer 1 as the film thins out, with the square of the share of
+    FILTER_FULL_SPP traced (an envelope over every sparser film of
+    filter-levels, which that study checks)."""
+    from .gain import grown
+    at = (None if not measured else measured[levels - 1] if growth is None else
+          grown(measured[levels - 1], growth.filter[levels - 1], spp))
+    full = (FILTER_GAIN[levels - 1] if at is None else
+            min(1.0, max(GAIN_FLOOR, GAIN_MARGIN * at)))
     share = min(1.0, spp / FILTER_FULL_SPP)
     return 1.0 - (1.0 - full) * share ** 2
 

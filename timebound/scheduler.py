@@ -225,7 +225,8 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
         return planner_cost(id(scene), kind, width * height)
     method, reason, filter_levels = reconstruct.plan(options.reconstruct, budget, width * height,
                                                      costs, gain.measured(id(scene)),
-                                                     gain.measured_blur(id(scene)))
+                                                     gain.measured_blur(id(scene)),
+                                                     gain.measured_growth(id(scene)))
     kernel = reconstruct.film_kernel(film.rfilter())
     guided = method in reconstruct.GUIDED
     # What the planner reserves time for: the methods tried in turn, the
