@@ -521,6 +521,22 @@ def test_auto_plans_the_most_levels_of_the_filter_that_fit():
     assert method == "fill" and "with one level" in why
 
 
+def test_auto_plans_the_levels_of_least_error_where_they_were_measured():
+    """A 20 ms budget, 1000 pixels: every level fits. Measured to leave
+    less of fill's error with two levels than with five (as on
+    ``sc98.dat``), two are planned, their samples beside the shorter
+    filter more too; measured falling with the levels, all five; not
+    measured, the most that fit."""
+    pixels = 1000
+    models = _models(paths=1e-6, filter=6e-6, filter_level=1e-6, fill=1e-6, oidn=1.0)
+    two_best = (0.3, 0.2, 0.22, 0.24, 0.26)
+    method, why, levels = reconstruct.plan("auto", 0.02, pixels, models, two_best)
+    assert (method, levels) == ("filter", 2) and "2 of 5 levels" in why
+    falling = (0.3, 0.2, 0.15, 0.12, 0.1)
+    assert reconstruct.plan("auto", 0.02, pixels, models, falling)[::2] == ("filter", 5)
+    assert reconstruct.plan("auto", 0.02, pixels, models)[::2] == ("filter", 5)
+
+
 def test_a_first_wave_is_traced_even_where_it_leaves_no_time_to_fill():
     """Where keeping the fill's time would leave no wave, the first wave is
     traced without it (samples beat none); a later wave is not."""

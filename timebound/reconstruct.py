@@ -156,7 +156,9 @@ def plan(requested: str, budget: float | None, pixels: int, costs,
     blur's (:func:`timebound.gain.measured_blur`); ``growth``: each one's
     measured at more samples (:func:`timebound.gain.measured_growth`).
     Where the whole filter does not fit, ``auto`` plans the most levels of
-    it that do (each lowers the error: see LEVELS); the blur, where its
+    it that do (each lowers the error: see LEVELS), and where the gain was
+    measured on the scene, the levels of the least expected error (on
+    ``sc98.dat`` two levels leave less than five); the blur, where its
     expected error is lower than the filter's or fill's (each a share of
     fill's error from the samples its time leaves, over those samples);
     OIDN where it fits, and where its share was measured, only where its
@@ -238,20 +240,27 @@ def _plan_without_oidn(budget: float, pixels: int, costs, samples_after, measure
                     f"same samples{measured_on}")
         return None
     blurring = _blur_plan(budget, pixels, costs, measured_blur, growth)
+    chosen = None
     for levels in range(LEVELS, 0, -1):
         filter_cost = shortened_filter(costs, levels).reserve(pixels)
         samples = samples_after(filter_cost, holes="filter-holes")
         why = refusal(levels, filter_cost, samples)
         if why is None:
             gain = filter_gain(levels, samples / pixels, measured_gain, growth)
-            if blurring is not None and blurring.share / blurring.samples < gain / samples:
-                return ("blur", blurring.why(f"the filter {gain:.2f} of it from {samples}"),
-                        LEVELS, blurring.share / blurring.samples)
-            of_levels = "" if levels == LEVELS else f" with {levels} of {LEVELS} levels"
-            return "filter", (f"the filter's predicted {filter_cost * 1e3:.1f} ms{of_levels} fit "
-                              f"{FILTER_SHARE:.0%} of the budget, for up to {gain:.2f} of "
-                              f"fill's error from {samples} samples{measured_on}"), levels, \
-                gain / samples
+            if chosen is None or gain / samples < chosen[1] / chosen[2]:
+                chosen = (levels, gain, samples, filter_cost)
+            if not measured_gain:
+                break
+    if chosen is not None:
+        levels, gain, samples, filter_cost = chosen
+        if blurring is not None and blurring.share / blurring.samples < gain / samples:
+            return ("blur", blurring.why(f"the filter {gain:.2f} of it from {samples}"),
+                    LEVELS, blurring.share / blurring.samples)
+        of_levels = "" if levels == LEVELS else f" with {levels} of {LEVELS} levels"
+        return "filter", (f"the filter's predicted {filter_cost * 1e3:.1f} ms{of_levels} fit "
+                          f"{FILTER_SHARE:.0%} of the budget, for up to {gain:.2f} of "
+                          f"fill's error from {samples} samples{measured_on}"), levels, \
+            gain / samples
     if blurring is not None and blurring.share / blurring.samples < 1.0 / max(fill_samples, 1):
         return ("blur", f"{blurring.why(f'fill all of it from {fill_samples}')}; {why}", LEVELS,
                 blurring.share / blurring.samples)
