@@ -291,8 +291,14 @@ def warmup(scene, **options) -> Report:
         # every pixel sampled do not teach: its prior, taken in full, made
         # the first such filter on two-spheres.xml end 12 ms late. A budget
         # of half a pass beside the filter's reserved time teaches it.
+        # Then waves of many sizes teach the model of waves that record
+        # features, which auto's renders that blur never do: taught by that
+        # one wave only, it predicted 570K samples of teapot.nff in 0.43 s
+        # where 900K fit, and auto blurred at 0.5 s (relMSE 0.0055) where
+        # the filter gives 0.0034.
         render(scene, spp=spp, budget=half_pass("paths+features", "filter", "filter-holes"),
                **{**options, "reconstruct": "filter"})
+        render(scene, spp=spp, budget=0.2, **{**options, "reconstruct": "filter"})
     if options.get("splats", "auto") == "auto" and getattr(
             resolve_policy(options.get("policy", RenderOptions().policy)), "whole_paths", False):
         # Short renders may choose waves that splat with atomics: their
