@@ -464,6 +464,18 @@ def test_auto_weighs_oidn_by_its_measured_share():
     assert method == "filter" and "more error than filter" in why
     method, why, _ = reconstruct.plan("auto", 0.1, pixels, models, filter_gain)
     assert method == "oidn" and "fit 30%" in why
+    # OIDN at 60 ms leaves 36 ms: 3.6 samples a pixel, more than the one
+    # its share was measured at. Weighed, it may take 70% of the budget;
+    # not weighed, 30%; weighed, not where the rest traces under one
+    # sample a pixel (a pass of 100 ms: 0.36 samples).
+    slow = _models(paths=1e-5, filter=4e-6, fill=1e-6, blur=1.0, oidn=6e-5)
+    method, why, _ = reconstruct.plan("auto", 0.1, pixels, slow, filter_gain, None, good)
+    assert method == "oidn" and "less error than filter" in why
+    method, why, _ = reconstruct.plan("auto", 0.1, pixels, slow, filter_gain)
+    assert method == "filter" and "did not fit 30%" in why
+    slow_pass = _models(paths=1e-4, filter=4e-6, fill=1e-6, blur=1.0, oidn=6e-5)
+    method, why, _ = reconstruct.plan("auto", 0.1, pixels, slow_pass, filter_gain, None, good)
+    assert method != "oidn" and "would not trace 1 samples a pixel" in why
 
 
 def test_the_filters_gain_fades_on_sparse_films():

@@ -63,6 +63,15 @@ FILTER_SHARE = 0.5
 #: than predicted.
 OIDN_MIN_SPP = 2
 FILTER_MIN_SPP = 0.25
+#: Where OIDN's share of the error was measured on the scene (and so is
+#: weighed against the other methods' by the samples each leaves), it may
+#: take up to this share of the budget, where the rest is predicted to
+#: trace one sample a pixel, the least its share was measured at. (Capped
+#: at FILTER_SHARE, it was refused at 0.5 s on the 512x512 ``teapot.nff``
+#: and ``sc98.dat``, 0.29-0.36 s each, where ``oidn`` scored 0.0018 and
+#: 0.011 against ``auto``'s 0.0055 and 0.036.)
+OIDN_WEIGHED_SHARE = 0.7
+OIDN_WEIGHED_MIN_SPP = 1
 #: The relMSE the filter leaves with 1 to LEVELS levels, over that of
 #: filling the holes only from the same samples: the largest ratio of each
 #: in ``timebound bench filter-levels`` on films of FILTER_FULL_SPP samples
@@ -182,11 +191,12 @@ def plan(requested: str, budget: float | None, pixels: int, costs,
             samples = costs(waves).lanes_within(budget - guided_cost
                                                 - costs(holes).reserve(pixels))
         return samples
-    # Weighed by its measured share, OIDN may take as much of the budget
-    # as the filter, and its samples are those the time of the filter that
+    # Weighed by its measured share, OIDN may take OIDN_WEIGHED_SHARE of
+    # the budget, and its samples are those the time of the filter that
     # backs it (fallbacks) leaves too; else OIDN_SHARE, the rest for rays.
     weighed = growth is not None and growth.oidn is not None
-    oidn_budget_share = FILTER_SHARE if weighed else OIDN_SHARE
+    oidn_budget_share = OIDN_WEIGHED_SHARE if weighed else OIDN_SHARE
+    oidn_min_spp = OIDN_WEIGHED_MIN_SPP if weighed else OIDN_MIN_SPP
     backup = shortened_filter(costs, LEVELS).reserve(pixels) if weighed else 0.0
     why_not = None
     if not oidn_available():
@@ -194,9 +204,9 @@ def plan(requested: str, budget: float | None, pixels: int, costs,
     elif oidn_cost > oidn_budget_share * budget:
         why_not = (f"OIDN's {oidn_cost * 1e3:.1f} ms did not fit {oidn_budget_share:.0%} of the "
                    f"budget")
-    elif samples_after(oidn_cost + backup) < OIDN_MIN_SPP * pixels:
+    elif samples_after(oidn_cost + backup) < oidn_min_spp * pixels:
         why_not = (f"the time left after OIDN's {oidn_cost * 1e3:.1f} ms would not trace "
-                   f"{OIDN_MIN_SPP} samples a pixel")
+                   f"{oidn_min_spp} samples a pixel")
     elif not weighed:
         return "oidn", (f"OIDN's predicted {oidn_cost * 1e3:.1f} ms fit {OIDN_SHARE:.0%} of "
                         f"the budget, with time for {OIDN_MIN_SPP}+ samples a pixel"), LEVELS
