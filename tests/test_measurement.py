@@ -92,19 +92,24 @@ def test_mitsuba_baselines_respect_the_budget_and_average_passes():
 def test_the_error_study_counts_its_goals_over_its_cells():
     """Two budgets of one scene: at the short one (within the time of one
     progressive pass, which overran it) auto is below a quarter of
-    progressive and below half the best baseline but above `none`; at the
-    long one above the best baseline. Each count names what it counted."""
+    progressive and below half the best baseline but above `none`, and 5x
+    below scanline order, which covered a third of the image; at the long
+    one above the best baseline, scanline covering it all. Each count names
+    what it counted."""
     from timebound import bench
 
     budgets = bench.ERROR_BUDGETS[:2]
     relmse = {("auto", budgets[0]): 0.01, ("none", budgets[0]): 0.005,
               ("mitsuba-progressive", budgets[0]): 0.1, ("mitsuba-spp", budgets[0]): 0.05,
               ("auto", budgets[1]): 0.02, ("none", budgets[1]): 0.03,
-              ("mitsuba-progressive", budgets[1]): 0.01, ("mitsuba-spp", budgets[1]): 0.015}
+              ("mitsuba-progressive", budgets[1]): 0.01, ("mitsuba-spp", budgets[1]): 0.015,
+              ("scanline", budgets[0]): 0.06, ("scanline", budgets[1]): 0.03}
     took = {budgets[0]: 2.0 * budgets[0], budgets[1]: budgets[1]}
+    coverage = {budgets[0]: 0.3, budgets[1]: 1.0}
     rows = [{"scene": "s", "method": method, "budget": budget, "relmse": error,
              "elapsed": took[budget] if method == "mitsuba-progressive" else budget,
-             "work": 1 if method == "mitsuba-progressive" else 0}
+             "work": 1 if method == "mitsuba-progressive" else 0,
+             "coverage": coverage[budget]}
             for (method, budget), error in relmse.items()]
 
     def median(scene, method, budget, key):
@@ -115,5 +120,8 @@ def test_the_error_study_counts_its_goals_over_its_cells():
     assert "at or below the best Mitsuba baseline in 1 of 2" in text
     assert "at or below `none` in 1 of 2" in text
     assert "(1 cells), below half the best baseline in 1 and 4x below" in text
-    assert "progressive in 1." in text
+    assert "progressive in 1;" in text
+    assert "without weight (1 cells), 5x below it in 1." in text
+    rows = [dict(r, relmse=0.04) if r["method"] == "scanline" else r for r in rows]
+    assert "5x below it in 0." in bench._error_goals(rows, median, ["s"], budgets=budgets)[0]
     assert "in 1 cells" in text and f"`s` at {budgets[0]:g} s" in text

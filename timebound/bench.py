@@ -309,6 +309,10 @@ ERROR_BUDGETS = (0.02, 0.05, 0.1, 0.25, 0.5, 1.0, 2.0)
 #: Methods of the error study: timebound's render options (the default
 #: policy, each way of reconstructing; the other policies with holes filled
 #: only, so that their columns compare orders of work), or a Mitsuba baseline.
+#: The others plan 4096 samples a pixel, so that the budget binds; scanline
+#: and random, whose orders take each pixel's samples one after another,
+#: one, as Tachyon renders a frame (at 4096 they reached a few thousand
+#: pixels in 2 s).
 ERROR_METHODS = {
     "auto": {},
     "none": {"reconstruct": "none"},
@@ -317,8 +321,8 @@ ERROR_METHODS = {
     "oidn": {"reconstruct": "oidn"},
     "weight": {"policy": "weight", "reconstruct": "fill"},
     "adaptive": {"policy": "adaptive", "reconstruct": "fill"},
-    "scanline": {"policy": "scanline", "reconstruct": "fill"},
-    "random": {"policy": "random", "reconstruct": "fill"},
+    "scanline": {"policy": "scanline", "reconstruct": "fill", "spp": 1},
+    "random": {"policy": "random", "reconstruct": "fill", "spp": 1},
     "mitsuba-progressive": None,
     "mitsuba-spp": None,
 }
@@ -346,25 +350,27 @@ def error_worker(args) -> None:
                     return spp_planner(scene, budget, seed)
                 return baselines.mitsuba_progressive(scene, budget, max_depth, seed)
         else:
-            options = ERROR_METHODS[args.method]
+            options = dict(ERROR_METHODS[args.method])
+            spp = options.pop("spp", 4096)
             timebound.warmup(scene, **options)
 
             def run(budget, seed):
-                r = timebound.render(scene, budget=budget, spp=4096, seed=seed, **options)
+                r = timebound.render(scene, budget=budget, spp=spp, seed=seed, **options)
                 return (r.image, r.report.elapsed, r.report.rays_total,
                         r.report.reconstruction, r.report.reconstruction_time,
                         r.report.estimated_relmse, r.report.reconstruction_reason,
-                        len(r.report.wave_sizes), r.report.waves_recorded)
+                        len(r.report.wave_sizes), r.report.waves_recorded,
+                        float(np.mean(r.coverage)))
         for budget in ERROR_BUDGETS:
             for seed in range(args.seeds):
                 image, elapsed, work, *recon = run(budget, seed)
-                reconstruction, recon_s, estimate, reason, waves, recorded = recon or (
-                    "", 0.0, None, "", None, None)
+                reconstruction, recon_s, estimate, reason, waves, recorded, coverage = recon or (
+                    "", 0.0, None, "", None, None, None)
                 rows.append({"scene": path.name, "method": args.method, "budget": budget,
                              "seed": seed, "elapsed": elapsed,
                              "reconstruction": reconstruction, "reconstruct_s": recon_s,
                              "estimated_relmse": estimate, "reason": reason, "waves": waves,
-                             "waves_recorded": recorded,
+                             "waves_recorded": recorded, "coverage": coverage,
                              "overshoot": max(0.0, elapsed - budget),
                              "relmse": metrics.relmse(image, ref),
                              "rmse": metrics.rmse(image, ref),
@@ -384,6 +390,12 @@ def error(rounds: int, reps: int, progress=print, ref_spp: int = 512) -> str:
                "--seeds", str(max(1, reps)), "--ref-spp", str(ref_spp)]
         out = subprocess.run(cmd, check=True, capture_output=True, text=True, cwd=ROOT)
         rows += json.loads(out.stdout.strip().splitlines()[-1])
+    return error_report(rows, reps, ref_spp)
+
+
+def error_report(rows: list, reps: int, ref_spp: int) -> str:
+    """The error study's CSV, plots and tables from its rows."""
+    import csv
     DOCS.mkdir(parents=True, exist_ok=True)
     with open(DOCS / "error.csv", "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=list(rows[0]))
@@ -438,13 +450,14 @@ def _error_goals(rows, median, names, budgets=ERROR_BUDGETS) -> list:
     """The error study's goals, counted over its cells (median relMSE): at or
     below the best Mitsuba baseline, below half of it and 4x below Mitsuba
     progressive at budgets of one 1-spp pass or less (the pass: progressive's
-    median time over its renders of one pass), at or below ``none``; and the
+    median time over its renders of one pass), at or below ``none``, 5x
+    below scanline order where its median coverage is under half; and the
     cells where progressive took longer than the budget."""
     def one_pass(scene):
         times = [r["elapsed"] for r in rows if r["scene"] == scene
                  and r["method"] == "mitsuba-progressive" and r["work"] == 1]
         return float(np.median(times)) if times else 0.0
-    cells = short = at_best = half = quarter = at_none = 0
+    cells = short = at_best = half = quarter = at_none = partial = below_scanline = 0
     overran = []
     for scene in names:
         pass_time = one_pass(scene)
@@ -459,13 +472,19 @@ def _error_goals(rows, median, names, budgets=ERROR_BUDGETS) -> list:
                 short += 1
                 half += auto < best / 2
                 quarter += auto <= progressive / 4
+            if "scanline" in ERROR_METHODS and median(scene, "scanline", budget,
+                                                       "coverage") < 0.5:
+                partial += 1
+                below_scanline += 5 * auto <= median(scene, "scanline", budget, "relmse")
             took = median(scene, "mitsuba-progressive", budget, "elapsed")
             if took > 1.1 * budget:
                 overran.append(f"`{scene}` at {budget:g} s ({took:.3f} s)")
     lines = [f"Goals, in cells of median relMSE: `{DEFAULT_METHOD}` at or below the best "
              f"Mitsuba baseline in {at_best} of {cells}; at or below `none` in {at_none} of "
              f"{cells}; at budgets of one 1-spp pass or less ({short} cells), below half "
-             f"the best baseline in {half} and 4x below Mitsuba progressive in {quarter}."]
+             f"the best baseline in {half} and 4x below Mitsuba progressive in {quarter}; "
+             f"where scanline order left more than half the pixels without weight "
+             f"({partial} cells), 5x below it in {below_scanline}."]
     if overran:
         lines.append(f"Mitsuba progressive took more than 1.1 times the budget (its first "
                      f"pass) in {len(overran)} cells, where its ratios compare `auto` at the "
