@@ -382,7 +382,6 @@ def error_worker(args) -> None:
 
 
 def error(rounds: int, reps: int, progress=print, ref_spp: int = 512) -> str:
-    import csv
     rows = []
     for method in ERROR_METHODS:
         progress(f"error: {method}")
