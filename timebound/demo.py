@@ -24,7 +24,9 @@ def run_demo(out_dir: Path, budget: float = 0.5, scene_name: str = "two-spheres.
 
     print(f"scene {path.name}; compiling kernels (not timed) ...")
     api.warmup(scene)
-    mitsuba_progressive(scene, 0.0, max_depth)
+    # One pass compiles path's kernel (a budget of 0 renders none, and the
+    # compile, 0.26 s, fell inside the timed run's first pass).
+    mitsuba_progressive(scene, 1e-9, max_depth)
 
     print(f"reference: Mitsuba path, {reference_spp} spp (cached after the first run) ...")
     converged, _ = reference(path, spp=reference_spp, max_depth=max_depth)
