@@ -475,7 +475,7 @@ def test_auto_weighs_oidn_by_its_measured_share():
     assert method == "filter" and "did not fit 30%" in why
     slow_pass = _models(paths=1e-4, filter=4e-6, fill=1e-6, blur=1.0, oidn=6e-5)
     method, why, _ = reconstruct.plan("auto", 0.1, pixels, slow_pass, filter_gain, None, good)
-    assert method != "oidn" and "would not trace 1 samples a pixel" in why
+    assert method != "oidn" and "would not trace 1 sample a pixel" in why
 
 
 def test_the_filters_gain_fades_on_sparse_films():

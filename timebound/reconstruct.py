@@ -206,7 +206,7 @@ def plan(requested: str, budget: float | None, pixels: int, costs,
                    f"budget")
     elif samples_after(oidn_cost + backup) < oidn_min_spp * pixels:
         why_not = (f"the time left after OIDN's {oidn_cost * 1e3:.1f} ms would not trace "
-                   f"{oidn_min_spp} samples a pixel")
+                   f"{oidn_min_spp} sample{'' if oidn_min_spp == 1 else 's'} a pixel")
     elif not weighed:
         return "oidn", (f"OIDN's predicted {oidn_cost * 1e3:.1f} ms fit {OIDN_SHARE:.0%} of "
                         f"the budget, with time for {OIDN_MIN_SPP}+ samples a pixel"), LEVELS
