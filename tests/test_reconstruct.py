@@ -478,35 +478,6 @@ def test_auto_weighs_oidn_by_its_measured_share():
     assert method != "oidn" and "would not trace 1 sample a pixel" in why
 
 
-def test_oidn_is_backed_by_the_blur_where_it_was_measured():
-    """auto's OIDN is backed by the filter and, where warm-up measured the
-    blur, by the blur, whose time alone is reserved beside OIDN's; OIDN's
-    samples are those beside its backup's time: a
-    92 ms budget, 1000 pixels, a pass 10 ms, OIDN 60 ms, the filter 20 ms
-    and the blur 0.1 ms (each reserved with 5% more): beside the filter
-    0.8 samples a pixel, under the one OIDN's share was measured at;
-    beside the blur 2.9."""
-    from timebound.gain import BlurGain, Growth
-    if not reconstruct.oidn_available():
-        pytest.skip("pyoidn is not installed")
-    assert reconstruct.fallbacks("auto", "oidn") == ("oidn", "filter")
-    backed = reconstruct.fallbacks("auto", "oidn", blur_measured=True)
-    assert backed == ("oidn", "filter", "blur")
-    assert reconstruct.reserved(backed) == ("oidn", "blur")
-    assert reconstruct.reserved(("oidn", "filter")) == ("oidn", "filter")
-    assert reconstruct.fallbacks("oidn", "oidn", blur_measured=True) == ("oidn",)
-    pixels = 1000
-    models = _models(paths=1e-5, filter=2e-5, fill=1e-6, blur=1e-7, oidn=6e-5)
-    growth = Growth(filter=(0.5,) * reconstruct.LEVELS, blur=0.5, oidn=(0.05, 0.05))
-    blur_gain = BlurGain(spacing=1.0, sparse=0.5, dense=0.5)
-    method, why, _ = reconstruct.plan("auto", 0.092, pixels, models, growth.filter, blur_gain,
-                                      growth)
-    assert method == "oidn" and "less error than" in why
-    method, why, _ = reconstruct.plan("auto", 0.092, pixels, models, growth.filter, None,
-                                      growth)
-    assert method != "oidn" and "would not trace 1 sample a pixel" in why
-
-
 def test_the_filters_gain_fades_on_sparse_films():
     """From half a sample a pixel the filter's gain is FILTER_GAIN; below,
     it fades towards none. A 10 ms budget, 1000 pixels, the filter 4 ms, a

@@ -192,14 +192,12 @@ def plan(requested: str, budget: float | None, pixels: int, costs,
                                                 - costs(holes).reserve(pixels))
         return samples
     # Weighed by its measured share, OIDN may take OIDN_WEIGHED_SHARE of
-    # the budget, and its samples are those the time of the method that
+    # the budget, and its samples are those the time of the filter that
     # backs it (fallbacks) leaves too; else OIDN_SHARE, the rest for rays.
     weighed = growth is not None and growth.oidn is not None
     oidn_budget_share = OIDN_WEIGHED_SHARE if weighed else OIDN_SHARE
     oidn_min_spp = OIDN_WEIGHED_MIN_SPP if weighed else OIDN_MIN_SPP
-    backup = (sum(costs(kind).reserve(pixels)
-                  for kind in reserved(fallbacks(requested, "oidn", measured_blur is not None))[1:])
-              if weighed else 0.0)
+    backup = shortened_filter(costs, LEVELS).reserve(pixels) if weighed else 0.0
     why_not = None
     if not oidn_available():
         why_not = "pyoidn is not installed"
@@ -793,33 +791,18 @@ def denoise_oidn(guides: Guides) -> np.ndarray:
 _oidn_ready = False
 
 
-def fallbacks(requested: str, planned: str, blur_measured: bool = False) -> tuple[str, ...]:
-    """The methods a render tries in turn: for ``auto``, OIDN is backed by
-    the filter, and where warm-up measured the blur on the scene, by the
-    blur after it (see :func:`reserved`)."""
+def fallbacks(requested: str, planned: str) -> tuple[str, ...]:
+    """The guided methods a render reserves time for, tried in turn: for
+    ``auto``, OIDN is backed by the filter."""
     if requested == "auto" and planned == "oidn":
-        return ("oidn", "filter", "blur") if blur_measured else ("oidn", "filter")
+        return ("oidn", "filter")
     return (planned,)
-
-
-def reserved(methods: tuple[str, ...]) -> tuple[str, ...]:
-    """Of the methods tried in turn (:func:`fallbacks`), those whose time
-    the render reserves: not a filter that the blur backs, which runs only
-    in time left unused, as OIDN's where OIDN was refused before it ran (a
-    film with holes); where OIDN ran and was refused, the blur's few
-    milliseconds remain. (The filter's 10-60 ms, reserved beside OIDN, went
-    unused in every render whose OIDN passed: at 0.25 s under load, 86% of
-    the budget used.)"""
-    if "blur" in methods[1:]:
-        return tuple(m for m in methods if m != "filter")
-    return methods
 
 
 def finish(requested: str, planned: str, reason: str, tensor: np.ndarray, weights: np.ndarray,
            stats, time_left: float, costs, kernel=None,
            levels: int = LEVELS, pace: float = 1.0, samples_per_pixel: float = 1.0,
-           blur_spacing: float = blur.DEFAULT_SPACING,
-           blur_measured: bool = False) -> tuple[np.ndarray, Reconstruction]:
+           blur_spacing: float = blur.DEFAULT_SPACING) -> tuple[np.ndarray, Reconstruction]:
     """Reconstruct the developed film with the planned method, where it
     still fits the time left (the filter with its planned ``levels``, or
     fewer where only those fit; the blur also where it ends within
@@ -833,9 +816,8 @@ def finish(requested: str, planned: str, reason: str, tensor: np.ndarray, weight
     their models' time this render's waves took (at least 1): on a machine
     whose cores are shared, the steps after them are as slow, so what still
     fits is judged at that pace. ``samples_per_pixel``, ``blur_spacing``:
-    the blur's (see :func:`reconstruct`); ``blur_measured``: whether
-    warm-up measured the blur on the scene (see :func:`fallbacks`). Returns
-    the image and what was done."""
+    the blur's (see :func:`reconstruct`). Returns the image and what was
+    done."""
     t0 = time.perf_counter()
     guides = Guides(tensor[..., :3], stats, kernel) if stats is not None else None
     estimate = guides.estimated_relmse() if guides is not None else None
@@ -925,7 +907,7 @@ def finish(requested: str, planned: str, reason: str, tensor: np.ndarray, weight
         cost); 0 where none does. OIDN fits whole or not at all."""
         left = time_left - (time.perf_counter() - t0) + t_inputs
         if method != "filter":
-            return LEVELS if pace * costs(model(method)).predict(weights.size) <= left else 0
+            return LEVELS if pace * costs(method).predict(weights.size) <= left else 0
         return next((n for n in range(planned_levels, 0, -1)
                      if pace * (shortened_filter(costs, n).predict(weights.size)
                                 + filter_fills) <= left), 0)
@@ -961,7 +943,7 @@ def finish(requested: str, planned: str, reason: str, tensor: np.ndarray, weight
         return unbiased(f"estimated noise (relMSE {estimate:.1e}) below {NOISE_FLOOR:.0e}: a "
                         f"filter would add more bias than it removes")
     refused = []
-    for method in fallbacks(requested, planned, blur_measured):
+    for method in fallbacks(requested, planned):
         if method == "oidn" and holes:
             refused.append("OIDN: fewer than one sample in some pixels")
             continue

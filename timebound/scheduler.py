@@ -231,9 +231,7 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
     guided = method in reconstruct.GUIDED
     # What the planner reserves time for: the methods tried in turn, the
     # blur by the model of its cost on the film the budget is predicted to trace.
-    blur_measured = gain.measured_blur(id(scene)) is not None
-    reserved = reconstruct.reserved(reconstruct.fallbacks(options.reconstruct, method,
-                                                          blur_measured))
+    reserved = reconstruct.fallbacks(options.reconstruct, method)
     if method == "blur" and deadline != math.inf:
         reserved = (reconstruct.blur_cost(budget, width * height, costs,
                                           gain.blur_spacing(id(scene)))[0],)
@@ -267,7 +265,7 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
                                          stats if guided else None,
                                          deadline - time.perf_counter(), costs, kernel,
                                          filter_levels, pace, next_rank / (width * height),
-                                         gain.blur_spacing(id(scene)), blur_measured)
+                                         gain.blur_spacing(id(scene)))
         return settled, raw, weights, image, done
 
     # With fewer samples than the film's pixels over those one sample
