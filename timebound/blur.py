@@ -162,7 +162,7 @@ def _rgb(tensor: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(tensor[..., :3], np.float32).reshape(-1)
 
 
-def _pulled(tensor, weights, cap, grids) -> mi.Float:
+def _pulled(tensor, weights, cap, grids) -> tuple[mi.Float, mi.Color3f]:
     """The last of ``grids`` (the film first), four floats a cell: capped
     colour times weight, and weight, summed 2x2 level by level; and each
     pixel's own share beyond its capped one (see :func:`blur`)."""

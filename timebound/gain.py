@@ -144,12 +144,13 @@ def calibrate(scene_key, films: list, kernel: np.ndarray | None = None,
     of GROWTH_SPP samples a pixel, each method's :class:`Growth`."""
     from . import reconstruct
 
-    def filtering(film):
-        """The film filtered with a number of levels (its guides made once)."""
+    def filtering(film, method="filter"):
+        """The film reconstructed by a guided method (the filter with a
+        number of levels), its guides made once."""
         weights = film.coverage.astype(np.float32)
         guides = reconstruct.Guides(film.raw[..., :3], film.stats, kernel)
-        return lambda levels: reconstruct.reconstruct("filter", film.raw, weights, guides,
-                                                      kernel, levels=levels)[0][..., :3]
+        return lambda levels=reconstruct.LEVELS: reconstruct.reconstruct(
+            method, film.raw, weights, guides, kernel, levels=levels)[0][..., :3]
     x, y, z = films
     filter_x, filter_y = filtering(x), filtering(y)
     image = np.maximum(filtering(z)(1), 0.0)
@@ -157,12 +158,12 @@ def calibrate(scene_key, films: list, kernel: np.ndarray | None = None,
     _measured[scene_key] = tuple(pair_share(filter_x(levels), filter_y(levels), x, y, image)
                                  for levels in range(1, reconstruct.LEVELS + 1))
     if more is not None:
-        _growth[scene_key] = _calibrate_growth(filtering, more, (x, y), image, kernel,
+        _growth[scene_key] = _calibrate_growth(filtering, more, (x, y), image,
                                                _measured_blur[scene_key].spacing)
     return _measured[scene_key]
 
 
-def _calibrate_growth(filtering, more: list, films: tuple, image: np.ndarray, kernel,
+def _calibrate_growth(filtering, more: list, films: tuple, image: np.ndarray,
                       spacing: float) -> Growth:
     """Each method's share of fill's error on the two films ``more`` of
     GROWTH_SPP samples a pixel, and OIDN's on the two ``films`` of one as
@@ -170,9 +171,7 @@ def _calibrate_growth(filtering, more: list, films: tuple, image: np.ndarray, ke
     from . import blur, reconstruct
 
     def denoised(film):
-        guides = reconstruct.Guides(film.raw[..., :3], film.stats, kernel)
-        return reconstruct.reconstruct("oidn", film.raw, film.coverage.astype(np.float32),
-                                       guides, kernel)[0][..., :3]
+        return filtering(film, "oidn")()
 
     def blurred(film):
         return blur.blur(film.raw, film.coverage.astype(np.float32), GROWTH_SPP, spacing)[..., :3]

@@ -17,10 +17,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .costmodel import (LinearCost, default_develop_cost, default_filter_cost,
-                        default_blur_cost, default_blur_sparse_cost, default_filter_holes_cost, default_filter_level_cost,
-                        default_oidn_cost,
-                        default_fill_cost, default_path_cost, default_wave_cost)
+from .costmodel import (LinearCost, default_blur_cost, default_blur_sparse_cost,
+                        default_develop_cost, default_fill_cost, default_filter_cost,
+                        default_filter_holes_cost, default_filter_level_cost,
+                        default_oidn_cost, default_path_cost, default_wave_cost)
 
 #: Smallest wave worth launching under a deadline.
 MIN_WAVE = 256
@@ -155,8 +155,8 @@ class Planner:
         # the blur planned run after it, at every render, the filter less
         # the levels planned left out.
         methods = (reconstruction,) if isinstance(reconstruction, str) else tuple(reconstruction)
-        self.fill = (cost(scene_key, "fill") if methods not in (("none",), ("blur",), ("blur-sparse",))
-                     else None)
+        self.fill = (cost(scene_key, "fill")
+                     if methods not in (("none",), ("blur",), ("blur-sparse",)) else None)
         self.guided = [self.cost(m).less(self.cost("filter-level"), filter_levels_left_out)
                        if m == "filter" else self.cost(m) for m in methods if m in _SCENE_FREE]
         self.fills_holes = "filter" in methods

@@ -198,13 +198,14 @@ def plan(requested: str, budget: float | None, pixels: int, costs,
     oidn_budget_share = OIDN_WEIGHED_SHARE if weighed else OIDN_SHARE
     oidn_min_spp = OIDN_WEIGHED_MIN_SPP if weighed else OIDN_MIN_SPP
     backup = shortened_filter(costs, LEVELS).reserve(pixels) if weighed else 0.0
+    oidn_samples = samples_after(oidn_cost + backup)
     why_not = None
     if not oidn_available():
         why_not = "pyoidn is not installed"
     elif oidn_cost > oidn_budget_share * budget:
         why_not = (f"OIDN's {oidn_cost * 1e3:.1f} ms did not fit {oidn_budget_share:.0%} of the "
                    f"budget")
-    elif samples_after(oidn_cost + backup) < oidn_min_spp * pixels:
+    elif oidn_samples < oidn_min_spp * pixels:
         why_not = (f"the time left after OIDN's {oidn_cost * 1e3:.1f} ms would not trace "
                    f"{oidn_min_spp} sample{'' if oidn_min_spp == 1 else 's'} a pixel")
     elif not weighed:
@@ -214,7 +215,6 @@ def plan(requested: str, budget: float | None, pixels: int, costs,
                                                           measured_gain, measured_blur, growth)
     if why_not is None:
         from .gain import grown
-        oidn_samples = samples_after(oidn_cost + backup)
         share = min(1.0, max(GAIN_FLOOR, GAIN_MARGIN * grown(*growth.oidn,
                                                              oidn_samples / pixels)))
         oidn_why = (f"OIDN's predicted {oidn_cost * 1e3:.1f} ms leave time for {oidn_samples} "
@@ -321,9 +321,8 @@ def _blur_plan(budget: float, pixels: int, costs, measured, growth=None) -> _Blu
         return None
     if samples <= 0 or (growth is None and samples > BLUR_MAX_SPP * pixels):
         return None
-    at = (measured.at(samples / pixels) if growth is None else
-          grown(measured.at(1.0), growth.blur, samples / pixels) if samples > pixels else
-          measured.at(samples / pixels))
+    at = (measured.at(samples / pixels) if growth is None or samples <= pixels else
+          grown(measured.at(1.0), growth.blur, samples / pixels))
     share = min(1.0, max(GAIN_FLOOR, GAIN_MARGIN * at))
     return _BlurPlan(cost, samples, share)
 
