@@ -16,7 +16,7 @@ from ..options import RenderOptions
 #: Properties the plugin reads, with their defaults.
 PROPERTIES = ("budget", "max_depth", "rr_depth", "hide_emitters", "shadows", "policy",
               "wave_size", "pool_capacity", "specialize", "reconstruct", "style",
-              "background", "split_delta", "cutoff", "threads", "splats")
+              "background", "split_delta", "cutoff", "threads", "splats", "light_sampling")
 
 
 def options_from_properties(props: mi.Properties) -> RenderOptions:

@@ -204,13 +204,15 @@ def splat_paths(block: mi.ImageBlock, rec: Records, active=True, stats=None) -> 
         stats.add_samples(rec.pos, L, active)
 
 
-def run_wave(scene: mi.Scene, rec: Records, settings: WaveSettings, stats=None):
+def run_wave(scene: mi.Scene, rec: Records, settings: WaveSettings, stats=None, lights=None):
     """Advance every lane's path by one vertex. Returns the next records,
     per-lane counts (shadow rays traced, paths ended for a non-finite
     throughput, paths whose non-finite radiance was dropped, paths ended by
     the ``cutoff``) and whether the
     path ended (its radiance is then final, to be splatted). ``stats`` (a
-    PixelStats), when given, receives the features of camera rays' hits."""
+    PixelStats), when given, receives the features of camera rays' hits.
+    ``lights`` (a :class:`~timebound.integrators.lights.LightChoice`), when
+    given, chooses the emitter each vertex samples; else the scene does."""
     max_depth = max_depth_u32(settings.max_depth)
     o, d, beta, eta, depth = rec.o, rec.d, mi.Color3f(rec.beta), rec.eta, rec.depth
     L = type(rec.L)(rec.L)  # Color3f; Color3d in the accumulation study
@@ -250,7 +252,9 @@ def run_wave(scene: mi.Scene, rec: Records, settings: WaveSettings, stats=None):
         else:
             # With smooth lobes only, the camera ray is the one delta vertex.
             came_by_delta = (depth == 0) if settings.lobes == "smooth" else prev_delta
-            em_pdf = scene.pdf_emitter_direction(prev_si, ds, shade & ~came_by_delta)
+            em_pdf = (scene.pdf_emitter_direction(prev_si, ds, shade & ~came_by_delta)
+                      if lights is None else
+                      lights.pdf_direction(prev_si, ds, shade & ~came_by_delta))
             em_pdf = dr.select(came_by_delta, 0.0, em_pdf)
             L[shade] = dr.fma(beta, emitted * mis_weight(prev_pdf, em_pdf), L)
 
@@ -276,7 +280,10 @@ def run_wave(scene: mi.Scene, rec: Records, settings: WaveSettings, stats=None):
         active_em = mi.Bool(active_next)
         if settings.lobes == "mixed":
             active_em &= mi.has_flag(bsdf.flags(), mi.BSDFFlags.Smooth)
-        ds_em, em_weight = scene.sample_emitter_direction(si, em_sample, False, active_em)
+        if lights is None:
+            ds_em, em_weight = scene.sample_emitter_direction(si, em_sample, False, active_em)
+        else:
+            ds_em, em_weight = lights.sample_direction(si, em_sample, active_em)
         active_em &= ds_em.pdf != 0.0
         wo = si.to_local(ds_em.d)
     else:
@@ -423,19 +430,21 @@ def run_wave(scene: mi.Scene, rec: Records, settings: WaveSettings, stats=None):
     return out, counts, finished
 
 
-def trace_paths(scene: mi.Scene, rec: Records, settings: WaveSettings, stats=None):
+def trace_paths(scene: mi.Scene, rec: Records, settings: WaveSettings, stats=None,
+                lights=None):
     """Trace every lane's path to its end in one kernel: the bounce of
     :func:`run_wave` inside a symbolic loop, shadow rays tested at once
     (inside one kernel there is no later wave to defer them to). Returns the
     final records and, per lane, the bounce rays traced and the counts of
-    :func:`run_wave` summed over the path."""
+    :func:`run_wave` summed over the path (``stats``, ``lights``: as
+    there)."""
     immediate = dataclasses.replace(settings, deferred=False)
     n = dr.width(rec.alive)
     bounces, counts = dr.zeros(mi.UInt32, n), dr.zeros(mi.Vector4u, n)
 
     def body(rec, bounces, counts):
         bounces += mi.UInt32(rec.alive)
-        rec, wave_counts, _ = run_wave(scene, rec, immediate, stats)
+        rec, wave_counts, _ = run_wave(scene, rec, immediate, stats, lights)
         return rec, bounces, counts + wave_counts
 
     # Recorded once: with OptimizeLoops Dr.Jit records the body twice (to

@@ -29,6 +29,8 @@ CASES = {
                                                                     res_y=18), 6),
     "environment map, rough plastic": (lambda: mi.load_dict(envmap_scene()), 6),
     "metals only, light panel, sky": (lambda: shipped("mirror-room.xml", res=24), 8),
+    "two point lights, checker textures": (lambda: shipped("two-spheres.xml", res_x=24,
+                                                            res_y=18), 8),
 }
 
 
@@ -42,6 +44,15 @@ def test_converges_to_path(case, shadows, path_integrator):
     assert np.isfinite(ours).all()
     same, figures = compare_means(ours, theirs)
     assert same, figures
+
+
+@pytest.mark.parametrize("case", ["two point lights, checker textures",
+                                  "environment and sun, rgba film, box filter"])
+def test_the_cases_of_several_lights_sample_them_by_measured_shares(case):
+    """So that the test above holds for the default light sampling, not
+    only for the scene's own choice."""
+    scene = CASES[case][0]()
+    assert timebound.render(scene, spp=1).report.light_shares is not None
 
 
 def test_the_comparison_detects_a_different_estimator(path_integrator):

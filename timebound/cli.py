@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from .options import SPLATS
+from .options import LIGHT_SAMPLING, SPLATS
 
 
 def _progress_bar(enabled: bool):
@@ -47,6 +47,8 @@ def _add_render_options(p: argparse.ArgumentParser) -> None:
                    help="Dr.Jit threads (default: the cores other processes leave free)")
     p.add_argument("--splats", default=None, choices=list(SPLATS),
                    help="how waves of whole paths add to the film (default: auto)")
+    p.add_argument("--light-sampling", default=None, choices=list(LIGHT_SAMPLING),
+                   help="how a vertex chooses the emitter it samples (default: measured)")
     p.add_argument("--warmup", action="store_true",
                    help="compile the kernels before the clock starts")
 
@@ -54,7 +56,7 @@ def _add_render_options(p: argparse.ArgumentParser) -> None:
 def _render_kwargs(args) -> dict:
     kwargs = {"budget": args.budget, "spp": args.spp, "seed": args.seed}
     for name in ("policy", "shadows", "max_depth", "reconstruct", "style", "split_delta",
-                 "cutoff", "threads", "splats"):
+                 "cutoff", "threads", "splats", "light_sampling"):
         value = getattr(args, name)
         if value is not None:
             kwargs[name] = value

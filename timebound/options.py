@@ -10,6 +10,7 @@ from dataclasses import dataclass, fields, replace
 SHADOW_MODES = ("deferred", "immediate")
 SPLATS = ("auto", "expanded", "local")
 STYLES = ("path", "whitted")
+LIGHT_SAMPLING = ("measured", "scene")
 DEFAULT_POOL_CAPACITY = 1 << 19
 
 
@@ -50,6 +51,12 @@ class RenderOptions:
     deadline, on a film whose copies cost LOCAL_MIN_SAVING a wave or more,
     the one whose cost model fits more samples in the time left; else
     expanded; see :data:`timebound.planner.EXPAND_COST`).
+    ``light_sampling``: how a vertex chooses the emitter it samples:
+    ``"measured"`` (each in proportion to the light it was measured to bring
+    to what the camera sees, with a share of the scene's own choice kept;
+    :mod:`timebound.integrators.lights`) or ``"scene"`` (the scene's own, by
+    each emitter's ``sampling_weight``, as Mitsuba's ``path``). Both converge
+    to the same image.
     """
 
     budget: float | None = None
@@ -70,6 +77,7 @@ class RenderOptions:
     cutoff: float = 0.0
     threads: int | None = None
     splats: str = "auto"
+    light_sampling: str = "measured"
 
     def __post_init__(self):
         _check_budget(self.budget)
@@ -91,6 +99,9 @@ class RenderOptions:
                              f"got {self.shadows!r}")
         if self.splats not in SPLATS:
             raise ValueError(f"splats: expected one of {', '.join(SPLATS)}, got {self.splats!r}")
+        if self.light_sampling not in LIGHT_SAMPLING:
+            raise ValueError(f"light_sampling: expected one of {', '.join(LIGHT_SAMPLING)}, "
+                             f"got {self.light_sampling!r}")
         if self.style not in STYLES:
             raise ValueError(f"style: expected one of {', '.join(STYLES)}, got {self.style!r}")
         object.__setattr__(self, "background", _colour("background", self.background))

@@ -55,6 +55,10 @@ class Report:
     #: Dr.Jit threads the render ran on (timebound.machine).
     threads: int = 0
     specializations: list = field(default_factory=list)
+    #: The share of emitter samples each of the scene's emitters took, in
+    #: the order of ``scene.emitters()``, where measured shares replaced the
+    #: scene's own choice (``light_sampling``); else None.
+    light_shares: list | None = None
     #: IR operations of the largest kernel the render launched, and bytes of
     #: one pool slot of its records: what specialisation shrinks.
     largest_kernel: int = 0

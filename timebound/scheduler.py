@@ -27,6 +27,7 @@ from .planner import WHOLE_PATHS, Planner, costs_of
 from .planner import cost as planner_cost
 from . import frozen, gain, machine, reconstruct
 from .integrators.features import PixelStats
+from .integrators.lights import choice_for
 from .integrators.records import Records, record_type
 from .integrators.wave import (CameraSetup, WaveSettings, run_wave, spawn_camera_records,
                                splat_paths, trace_paths)
@@ -45,11 +46,14 @@ MAX_PACE = 3.0
 class WaveStages:
     """The three stages of a wave for one render: birth of camera records
     (in the policy's order), the bounce, and the splat of finished paths;
-    ``stats`` (a PixelStats, or None) gathers what reconstruction reads."""
+    ``stats`` (a PixelStats, or None) gathers what reconstruction reads;
+    ``lights`` (a LightChoice, or None: the scene's) chooses the emitter
+    each vertex samples."""
 
-    def __init__(self, scene, camera, policy, block, settings, stats=None):
+    def __init__(self, scene, camera, policy, block, settings, stats=None, lights=None):
         self.scene, self.camera, self.policy = scene, camera, policy
         self.block, self.settings, self.stats = block, settings, stats
+        self.lights = lights
         self._frozen_key = None
 
     def frozen_key(self) -> tuple | None:
@@ -70,15 +74,17 @@ class WaveStages:
             self._frozen_key = (frozen.scene_number(scene), kinds, self.settings,
                                 camera_arrays[0],
                                 self.camera.frozen_constants(),
-                                None if self.stats is None else self.stats.frozen_constants())
+                                None if self.stats is None else self.stats.frozen_constants(),
+                                None if self.lights is None else self.lights.count)
         return self._frozen_key
 
     def frozen_arrays(self) -> tuple:
         """Every array a whole-path wave reads or writes outside the scene's
         objects (which Dr.Jit traverses): the film's block, the camera's,
-        the policy's tables, the statistics."""
+        the policy's tables, the statistics, the emitters' shares."""
         return (self.scene, self.block, self.camera.frozen_arrays(), self.policy.camera_arrays()[1],
-                None if self.stats is None else self.stats.frozen_arrays())
+                None if self.stats is None else self.stats.frozen_arrays(),
+                None if self.lights is None else self.lights.frozen_arrays())
 
     def save_outputs(self) -> tuple:
         """A copy of what a wave writes (the film's block, the statistics),
@@ -112,10 +118,10 @@ class WaveStages:
                                     self.settings, weight)
 
     def bounce(self, records: Records):
-        return run_wave(self.scene, records, self.settings, self.stats)
+        return run_wave(self.scene, records, self.settings, self.stats, self.lights)
 
     def paths(self, records: Records):
-        return trace_paths(self.scene, records, self.settings, self.stats)
+        return trace_paths(self.scene, records, self.settings, self.stats, self.lights)
 
     def splat(self, records: Records) -> None:
         splat_paths(self.block, records, stats=self.stats)
@@ -248,7 +254,14 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
                                 "features" if stats.records_primary else "moments"),
                       expanded_splats=_expanded_splats(block, policy), splats=options.splats)
 
-    stages = WaveStages(scene, camera, policy, block, settings, stats)
+    # (measured by renders without a deadline, warm-up's among them: the
+    # first measurement in a process compiles a kernel, which a short
+    # budget would spend on it)
+    lights = (choice_for(scene, sensor, measure=deadline == math.inf)
+              if options.light_sampling == "measured" and settings.samples_lights else None)
+    if lights is not None:
+        report.light_shares = [float(share) for share in lights.shares]
+    stages = WaveStages(scene, camera, policy, block, settings, stats, lights)
     policy.set_budget(budget, planner.subset.per_lane)
 
     #: Seconds this render's learnt waves took, and their models predicted.
