@@ -20,14 +20,18 @@ sampled.
 
 from __future__ import annotations
 
+import math
+
 import drjit as dr
 import mitsuba as mi
 import numpy as np
 
 #: The share of the scene's own choice kept in every emitter's.
 DEFENSIVE = 0.1
-#: Film positions probed, each way.
+#: Film positions probed, each way (fewer where the emitters are so many
+#: that the probe would take more than MAX_PROBE_LANES lanes).
 PROBE_GRID = 64
+MAX_PROBE_LANES = 1 << 18
 #: Rounds of the shares and the MIS weights that depend on them.
 MIS_ROUNDS = 3
 #: Shares within this factor of the scene's own are not worth a kernel of
@@ -128,6 +132,7 @@ def measured_shares(scene: mi.Scene, sensor: mi.Sensor, grid: int = PROBE_GRID,
     emitter's would mostly duplicate; on ``env-lit.xml`` at one sample a
     pixel, relMSE 0.16 with a uniform choice, 0.063 with the sky taking 3%)."""
     own = own_shares(scene)
+    grid = max(4, min(grid, math.isqrt(MAX_PROBE_LANES // len(own))))
     light, light_pdf, bsdf_pdf, delta = (a.reshape(len(own), -1)
                                          for a in _probe(scene, sensor, grid, seed))
     shares = own

@@ -56,7 +56,8 @@ from pathlib import Path
 
 import numpy as np
 
-from . import accumulation, adaptive_study, fill_study, levels_study, stress, wave_cost_study
+from . import (accumulation, adaptive_study, fill_study, levels_study, lights_study, stress,
+               wave_cost_study)
 
 ROOT = Path(__file__).resolve().parents[1]
 BENCHMARKS_MD = ROOT / "BENCHMARKS.md"
@@ -778,7 +779,7 @@ STUDIES = {"equal-spp": equal_spp, "profile": profile, "specialize": specialize,
            "stress": stress.study,
            "deadline": deadline, "error": error, "hole-filling": fill_study.study,
            "filter-levels": levels_study.study, "adaptive": adaptive_study.study,
-           "wave-cost": wave_cost_study.study}
+           "wave-cost": wave_cost_study.study, "lights": lights_study.study}
 
 
 #: The processes a study starts (one method or scene each): worker and its arguments.
@@ -808,6 +809,7 @@ STEPS = {"equal-spp": lambda rounds: rounds * len(EQUAL_SPP_METHODS),
          "hole-filling": lambda rounds: len(fill_study.cells()),
          "filter-levels": lambda rounds: len(levels_study.cells()),
          "adaptive": lambda rounds: len(adaptive_study.SCENES),
+         "lights": lambda rounds: len(lights_study.scenes()),
          "wave-cost": lambda rounds: rounds * len(wave_cost_study.cases())}
 #: ``--full``: the real study (rounds, reps); the defaults take minutes.
 FULL = (5, 5)
