@@ -106,7 +106,8 @@ def choice_for(scene: mi.Scene, sensor: mi.Sensor, measure: bool = True) -> Ligh
         if len(_measured) >= 16:
             _measured.pop(next(iter(_measured)))
         shares = measured_shares(scene, sensor)
-        close = np.all(np.abs(shares / own_shares(scene) - 1.0) <= MIN_CHANGE)
+        own = own_shares(scene)
+        close = np.all(np.abs(shares - own) <= MIN_CHANGE * own)
         entry = _measured[id(scene)] = (identity, None if close else LightChoice(scene, shares))
     return entry[1]
 
@@ -130,7 +131,8 @@ def measured_shares(scene: mi.Scene, sensor: mi.Sensor, grid: int = PROBE_GRID,
     sample, which depends on the shares: a few rounds find both (under a
     constant sky and a sun, the BSDF's samples find the sky, which the
     emitter's would mostly duplicate; on ``env-lit.xml`` at one sample a
-    pixel, relMSE 0.16 with a uniform choice, 0.063 with the sky taking 3%)."""
+    pixel, relMSE 0.15 with a uniform choice, 0.062 with the measured
+    shares, the sky's 0.06: ``timebound bench lights``)."""
     own = own_shares(scene)
     grid = max(4, min(grid, math.isqrt(MAX_PROBE_LANES // len(own))))
     light, light_pdf, bsdf_pdf, delta = (a.reshape(len(own), -1)
