@@ -122,6 +122,13 @@ def test_renders_under_a_deadline_use_only_shares_already_measured():
     assert mitsubas.report.light_shares is None
 
 
+def test_warm_up_measures_the_shares_for_renders_under_a_deadline():
+    scene = shipped("two-spheres.xml", res_x=24, res_y=16)
+    timebound.warmup(scene, reconstruct="none")
+    report = timebound.render(scene, budget=10.0, spp=1, reconstruct="none").report
+    assert report.light_shares is not None
+
+
 def test_a_scene_with_one_emitter_keeps_its_own_choice():
     scene = shipped("cornell-box.xml", res=16)
     assert timebound.render(scene, spp=1).report.light_shares is None

@@ -192,7 +192,8 @@ def warmup(scene, **options) -> Report:
     """Compile the kernels a render of ``scene`` with these options will use,
     fault in the pool's memory and calibrate the cost model, so that the next
     render is warm; for ``auto`` also measure what the filter and the blur
-    gain on the scene (:mod:`timebound.gain`). Takes a few renders' time,
+    gain on the scene (:mod:`timebound.gain`); its renders without a
+    deadline measure the emitters' shares (``light_sampling``). Takes a few renders' time,
     on 2 cores with kernels cached: 2.0-2.6 s for the 128x128 Cornell box,
     ``env-lit.xml`` and ``two-spheres.xml``, 6-8 s for the 512x512
     ``teapot.nff`` and ``sc98.dat``."""
