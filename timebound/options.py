@@ -52,8 +52,8 @@ class RenderOptions:
     the one whose cost model fits more samples in the time left; else
     expanded; see :data:`timebound.planner.EXPAND_COST`).
     ``light_sampling``: how a vertex chooses the emitter it samples:
-    ``"measured"`` (each in proportion to the light it was measured to bring
-    to what the camera sees, with a share of the scene's own choice kept;
+    ``"measured"`` (by shares measured on the scene so that the direct light
+    the camera sees is least noisy, a share of the scene's own choice kept;
     :mod:`timebound.integrators.lights`) or ``"scene"`` (the scene's own, by
     each emitter's ``sampling_weight``, as Mitsuba's ``path``). Both converge
     to the same image.
