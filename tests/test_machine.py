@@ -39,10 +39,14 @@ def test_a_busy_core_takes_a_thread_and_the_models_follow(monkeypatch, restore_t
     model = planner.cost(("test", "machine"), "paths")
     per_lane = model.per_lane
     assert machine.adapt_threads() == 2          # first reading: nothing known yet
+    assert not machine.cores_changed()
     assert machine.adapt_threads() == 1 == dr.thread_count()
+    assert machine.cores_changed()
     assert model.per_lane == pytest.approx(2 * per_lane)
     assert machine.adapt_threads() == 1          # still busy
+    assert not machine.cores_changed()
     assert machine.adapt_threads() == 2 == dr.thread_count()
+    assert machine.cores_changed()
     assert model.per_lane == pytest.approx(per_lane)
 
 

@@ -464,6 +464,10 @@ def test_auto_weighs_oidn_by_its_measured_share():
     assert method == "filter" and "more error than filter" in why
     method, why, _ = reconstruct.plan("auto", 0.1, pixels, models, filter_gain)
     assert method == "oidn" and "fit 30%" in why
+    # Not where the free cores changed before the render.
+    method, why, _ = reconstruct.plan("auto", 0.1, pixels, models, filter_gain, None, good,
+                                      cores_changed=True)
+    assert method == "filter" and "the free cores changed" in why
     # OIDN at 60 ms leaves 36 ms: 3.6 samples a pixel, more than the one
     # its share was measured at. Weighed, it may take 70% of the budget;
     # not weighed, 30%; weighed, not where the rest traces under one

@@ -30,6 +30,8 @@ MIN_INTERVAL = 0.25
 _TICK = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
 _cores: int | None = None
 _last: tuple | None = None
+#: Whether the last :func:`adapt_threads` changed the thread count.
+_changed = False
 
 
 def _reading() -> tuple | None:
@@ -66,10 +68,11 @@ def adapt_threads(fixed: int | None = None) -> int:
     """Set Dr.Jit's thread count for the next render: ``fixed`` if given,
     else the cores other processes leave free. Returns the count."""
     from . import planner
-    global _cores
+    global _cores, _changed
     if _cores is None:
         _cores = dr.thread_count()
     current = dr.thread_count()
+    _changed = False
     wanted = fixed
     if wanted is None:
         load = others_load()
@@ -80,4 +83,15 @@ def adapt_threads(fixed: int | None = None) -> int:
         dr.set_thread_count(wanted)
         # A kernel's time per lane scales with the threads it runs on.
         planner.rescale(current / wanted)
+        _changed = True
     return wanted
+
+
+def cores_changed() -> bool:
+    """Whether the free cores changed at the last :func:`adapt_threads`:
+    the time of work that runs its own threads on every core (OIDN's) is
+    then not known until it has run under the new load. Rendered at 1 s
+    after a core turned busy, the first render of each of three scenes
+    ran OIDN 1.5-1.8 times its rescaled prediction, 15-63 ms past the
+    deadline; with that render filtered instead, none of the 24 ended late."""
+    return _changed

@@ -156,7 +156,7 @@ def oidn_available() -> bool:
 
 def plan(requested: str, budget: float | None, pixels: int, costs,
          measured_gain: tuple | None = None, measured_blur=None,
-         growth=None) -> tuple[str, str, int]:
+         growth=None, cores_changed: bool = False) -> tuple[str, str, int]:
     """The method a render prepares for, why, and the filter's levels.
     ``costs(kind)`` gives the cost model of a method (seconds against
     pixels) or of a wave of whole paths (seconds against camera samples);
@@ -171,7 +171,8 @@ def plan(requested: str, budget: float | None, pixels: int, costs,
     expected error is lower than the filter's or fill's (each a share of
     fill's error from the samples its time leaves, over those samples);
     OIDN where it fits, and where its share was measured, only where its
-    expected error is the lowest."""
+    expected error is the lowest; never where the free cores changed
+    before this render (``cores_changed``: :func:`timebound.machine.cores_changed`)."""
     if requested != "auto":
         if requested == "oidn" and not oidn_available():
             raise ValueError("reconstruct: 'oidn' needs the pyoidn package "
@@ -202,6 +203,9 @@ def plan(requested: str, budget: float | None, pixels: int, costs,
     why_not = None
     if not oidn_available():
         why_not = "pyoidn is not installed"
+    elif cores_changed:
+        why_not = ("the free cores changed before this render: OIDN's time on them is not "
+                   "known yet")
     elif oidn_cost > oidn_budget_share * budget:
         why_not = (f"OIDN's {oidn_cost * 1e3:.1f} ms did not fit {oidn_budget_share:.0%} of the "
                    f"budget")

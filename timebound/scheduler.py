@@ -232,7 +232,8 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
     method, reason, filter_levels = reconstruct.plan(options.reconstruct, budget, width * height,
                                                      costs, gain.measured(id(scene)),
                                                      gain.measured_blur(id(scene)),
-                                                     gain.measured_growth(id(scene)))
+                                                     gain.measured_growth(id(scene)),
+                                                     machine.cores_changed())
     kernel = reconstruct.film_kernel(film.rfilter())
     guided = method in reconstruct.GUIDED
     # What the planner reserves time for: the methods tried in turn, the
