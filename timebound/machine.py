@@ -93,5 +93,7 @@ def cores_changed() -> bool:
     then not known until it has run under the new load. Rendered at 1 s
     after a core turned busy, the first render of each of three scenes
     ran OIDN 1.5-1.8 times its rescaled prediction, 15-63 ms past the
-    deadline; with that render filtered instead, none of the 24 ended late."""
+    deadline; with that render filtered instead, none of the 24 ended late.
+    (A load that begins less than MIN_INTERVAL after the last reading is
+    seen a render later: that render still plans on the old count.)"""
     return _changed
