@@ -15,8 +15,10 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 SHARED = ROOT.parent / "shared" / "scenes"
-#: (scene, its parameters): the study's scenes of more than one emitter.
-SCENES = (("two-spheres.xml", {}), ("env-lit.xml", {}), ("mirror-room.xml", {}),
+#: (scene file, from the repository's root, and its parameters): the
+#: study's scenes of more than one emitter.
+SCENES = (("scenes/two-spheres.xml", {}), ("scenes/env-lit.xml", {}),
+          ("scenes/mirror-room.xml", {}),
           (str(SHARED / "spd" / "teapot.nff"), {}), (str(SHARED / "tachyon" / "sc98.dat"), {}))
 SPP = (1, 4)
 BUDGET = 0.05
@@ -25,8 +27,7 @@ BUDGET = 0.05
 def scenes() -> list:
     """The study's scenes whose files are here (the classic ones live
     beside the repository)."""
-    return [(name, params) for name, params in SCENES
-            if (ROOT / "scenes" / name).exists() or Path(name).exists()]
+    return [(name, params) for name, params in SCENES if (ROOT / name).exists()]
 
 
 def study(rounds: int, reps: int, progress=print, ref_spp: int = 512) -> str:
@@ -46,7 +47,7 @@ def study(rounds: int, reps: int, progress=print, ref_spp: int = 512) -> str:
              "measured / scene | time, measured / scene |", "|---|---|---|---|---|---|---|---|"]
     for name, params in scenes():
         progress(f"lights: {Path(name).name}")
-        path = Path(name) if Path(name).is_absolute() else ROOT / "scenes" / name
+        path = ROOT / name
         scene = load_scene_file(path, params)
         max_depth = timebound.api.scene_options(scene).get("max_depth", -1)
         ref, _ = reference(path, spp=ref_spp, max_depth=max_depth, params=params)
