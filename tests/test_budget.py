@@ -2,7 +2,10 @@
 (Tight overshoot figures belong to the benchmark; the bounds here are loose.)"""
 
 import math
+import time
 
+import drjit as dr
+import mitsuba as mi
 import numpy as np
 import pytest
 
@@ -27,6 +30,36 @@ def test_small_budget_returns_a_valid_image_on_time(scene, budget):
     assert r.elapsed < budget + 0.5
     assert not r.completed and r.samples_traced < r.samples_planned
     assert r.shadows_pending == 0  # deferred shadows are settled before develop
+
+
+def _queued_kernel(rounds: int = 20) -> mi.Float:
+    """A computation, launched (``dr.eval`` returns before it has run)."""
+    x = dr.arange(mi.Float, 1 << 22)
+    for _ in range(rounds):
+        x = dr.sin(x) * 1.01 + dr.cos(x * 0.5)
+    dr.eval(x)
+    return x
+
+
+def test_work_queued_before_the_call_is_finished_off_the_clock(scene):
+    _queued_kernel()
+    dr.sync_thread()      # (compiled; its next run is its own time)
+    t0 = time.perf_counter()
+    _queued_kernel()
+    dr.sync_thread()
+    rounds = 20 * math.ceil(0.2 / (time.perf_counter() - t0))   # about 0.2 s
+    _queued_kernel(rounds)
+    dr.sync_thread()
+    t0 = time.perf_counter()
+    _queued_kernel(rounds)
+    dr.sync_thread()
+    alone = time.perf_counter() - t0
+    _queued_kernel(rounds)
+    r = timebound.render(scene, budget=0.05, spp=256, pool_capacity=1 << 16).report
+    # The render waited for the queued kernel, then had its whole budget:
+    # behind it, its waves would have started past the deadline.
+    assert r.queued_wait >= 0.5 * alone > 0.05
+    assert r.samples_traced > 0 and r.elapsed < 0.05 + 0.5
 
 
 def test_budget_zero_traces_nothing(scene):

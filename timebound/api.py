@@ -149,8 +149,9 @@ def render(scene, budget: float | None = None, spp: int | None = None, seed: int
     """Render ``scene`` and return its best image by the deadline.
 
     ``budget``: wall-clock seconds from this call to its return, not counting
-    the loading of a scene given as a file or dict (``None``: trace all
-    ``spp`` samples). ``spp``: the most samples per pixel to plan (default:
+    the loading of a scene given as a file or dict, nor the Dr.Jit work
+    queued before the call, which is finished first (``report.queued_wait``;
+    ``None``: trace all ``spp`` samples). ``spp``: the most samples per pixel to plan (default:
     the scene's sampler). Further options: ``max_depth``, ``rr_depth``,
     ``hide_emitters``, ``shadows``, ``policy``, ``wave_size``,
     ``pool_capacity`` (see :class:`timebound.RenderOptions`); where not given,

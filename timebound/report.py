@@ -12,7 +12,8 @@ class Report:
     """Budget and time (seconds), work done, and whether it finished.
 
     ``pixel_coverage`` is the share of pixels that got sample weight (the
-    others were filled from their neighbours). ``elapsed`` runs from the call of ``render()`` to its return; ``overshoot``
+    others were filled from their neighbours). ``elapsed`` runs from the
+    call of ``render()`` to its return, less ``queued_wait``; ``overshoot``
     is ``max(0, elapsed - budget)``. ``completed`` is true when every planned
     camera sample was traced to the end of its path and no shadow ray is left
     pending. ``cold`` is true when this render compiled kernels (the first in a
@@ -22,6 +23,9 @@ class Report:
 
     budget: float | None
     elapsed: float = 0.0
+    #: Seconds spent, before the clock started, finishing the Dr.Jit work
+    #: queued before the call (kernels still running, or scheduled).
+    queued_wait: float = 0.0
     completed: bool = False
     cold: bool = False
     interrupted: bool = False

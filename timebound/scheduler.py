@@ -161,6 +161,15 @@ class _Interrupt:
             signal.signal(signal.SIGINT, self._previous)
 
 
+def finish_queued_work() -> float:
+    """Evaluate what is scheduled and wait for the kernels already running;
+    returns the seconds that took."""
+    t0 = time.perf_counter()
+    dr.eval()
+    dr.sync_thread()
+    return time.perf_counter() - t0
+
+
 def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
                  start: float | None = None, progress=None,
                  timeline: tuple = ()) -> RenderOutput:
@@ -171,8 +180,16 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
     to keep a snapshot of the image it would return if stopped there. Each
     is taken after the first wave that ends past its time; the time a
     snapshot takes is kept out of the render's clock (the deadline moves by
-    as much), so snapshots do not change what the render does in its time."""
-    start = time.perf_counter() if start is None else start
+    as much), so snapshots do not change what the render does in its time.
+
+    Dr.Jit work queued before the call is finished first, off the clock
+    (``start`` moves by its time, ``Report.queued_wait``): Dr.Jit runs
+    kernels asynchronously (``mi.render`` returns before its image is
+    computed), and a wave's kernels would queue behind it. Rendered right
+    after a 4-spp ``mi.render`` of ``sc98.dat`` (130 ms of kernels still
+    running), a 20 ms render took 138 ms and traced no sample."""
+    queued_wait = finish_queued_work()
+    start = time.perf_counter() if start is None else start + queued_wait
     pending_snapshots = sorted(float(t) for t in timeline)
     snapshots = []
     budget = options.budget
@@ -221,7 +238,7 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
     capacity = options.pool_capacity
     largest_wave = min(options.wave_size or capacity, capacity)
     pool = Pool.acquire(capacity, record_type(split_delta, settings.film_weights))
-    report = Report(budget=budget, width=width, height=height, spp=spp,
+    report = Report(budget=budget, queued_wait=queued_wait, width=width, height=height, spp=spp,
                     samples_planned=total, policy=getattr(policy, "name", type(policy).__name__),
                     shadows=options.shadows, style=options.style,
                     split_delta=options.split_delta, specializations=switches,
