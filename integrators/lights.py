@@ -26,6 +26,8 @@ import drjit as dr
 import mitsuba as mi
 import numpy as np
 
+from .. import identity
+
 #: The share of the scene's own choice kept in every emitter's.
 DEFENSIVE = 0.1
 #: Film positions probed, each way (fewer where the emitters are so many
@@ -38,8 +40,8 @@ MIS_ROUNDS = 3
 #: their own: the scene's choice is kept.
 MIN_CHANGE = 0.1
 
-#: Measured choices, by scene: (its emitters' identity, the LightChoice or
-#: None).
+#: Measured choices, by scene key (:mod:`timebound.identity`): the
+#: LightChoice, or None where the scene's own is kept.
 _measured: dict = {}
 
 
@@ -98,18 +100,15 @@ def choice_for(scene: mi.Scene, sensor: mi.Sensor, measure: bool = True) -> Ligh
     shares, which only costs noise: any shares converge to the same image."""
     if len(scene.emitters()) < 2:
         return None
-    identity = tuple(int(i) for i in dr.reinterpret_array(mi.UInt32, scene.emitters_dr()))
-    entry = _measured.get(id(scene))
-    if entry is None or entry[0] != identity:
+    key = identity.scene_key(scene)
+    if key not in _measured:
         if not measure:
             return None
-        if len(_measured) >= 16:
-            _measured.pop(next(iter(_measured)))
         shares = measured_shares(scene, sensor)
         own = own_shares(scene)
         close = np.all(np.abs(shares - own) <= MIN_CHANGE * own)
-        entry = _measured[id(scene)] = (identity, None if close else LightChoice(scene, shares))
-    return entry[1]
+        _measured[key] = None if close else LightChoice(scene, shares)
+    return _measured[key]
 
 
 def own_shares(scene: mi.Scene) -> np.ndarray:
@@ -181,3 +180,6 @@ def _probe(scene: mi.Scene, sensor: mi.Sensor, grid: int, seed: int) -> tuple:
     brought = dr.select(dr.isfinite(brought), dr.maximum(brought, 0.0), 0.0)
     return (np.array(brought, np.float64), np.array(ds.pdf, np.float64),
             np.array(dr.select(active, bsdf_pdf, 0.0), np.float64), np.array(ds.delta, bool))
+
+
+identity.on_release(lambda key: _measured.pop(key, None))

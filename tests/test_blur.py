@@ -9,6 +9,7 @@ import pytest
 import timebound
 from timebound import blur, gain, reconstruct
 from timebound.film import cap_luminance, pull_push
+from timebound.identity import scene_key
 from timebound.planner import cost, forget
 
 from conftest import shipped
@@ -244,7 +245,7 @@ def test_a_render_blurs_and_a_blur_that_no_longer_fits_leaves_the_unbiased_estim
     pixels = 24 * 24
     for _ in range(2):                        # (compiles the blur's kernels and the waves')
         timebound.render(scene, budget=0.2, spp=64, reconstruct="blur")
-    model = cost(id(scene), "blur", pixels)
+    model = cost(scene_key(scene), "blur", pixels)
     saved = copy.copy(model)
     try:
         samples = model.samples
@@ -258,7 +259,7 @@ def test_a_render_blurs_and_a_blur_that_no_longer_fits_leaves_the_unbiased_estim
         assert "blur: no time left" in report.reconstruction_reason
     finally:
         model.__dict__.update(saved.__dict__)
-        forget(id(scene))
+        forget(scene_key(scene))
 
 
 def test_a_blur_late_by_less_than_the_grace_still_runs():

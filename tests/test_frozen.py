@@ -10,7 +10,7 @@ import pytest
 
 import mitsuba as mi
 import timebound
-from timebound import classic, frozen
+from timebound import classic, frozen, identity
 
 from conftest import front_view, mirror_glass_scene
 from test_analysis import _ball_in_view
@@ -114,7 +114,7 @@ def test_a_new_scene_never_replays_a_dead_scenes_recording(monkeypatch):
         gc.collect()
     scene = _lone_ball(0.5)
     timebound.render(scene, spp=1, reconstruct="none")
-    assert len(frozen._scenes) == 1
+    assert len(identity._scenes) == 1
 
 
 _ON_ANOTHER_THREAD_COUNT = """

@@ -11,6 +11,7 @@ import timebound
 from timebound import metrics, reconstruct
 from timebound.film import block_weight
 from timebound.integrators.features import LUMINANCE
+from timebound.identity import scene_key
 from timebound.planner import Planner, cost, film_key, forget
 
 from conftest import shipped
@@ -128,7 +129,7 @@ def test_filter_fills_pixels_without_samples():
     pixels = holes.size
     done = reconstruct.finish("filter", "filter", "asked for", result.raw,
                               result.coverage.astype(np.float32), result.stats, 1.0,
-                              lambda kind: cost(id(scene), kind, pixels))[1]
+                              lambda kind: cost(scene_key(scene), kind, pixels))[1]
     assert done.holes and "filter-holes" in done.times
 
 
@@ -224,16 +225,16 @@ def test_warm_up_measures_the_guided_methods_at_the_films_size():
         timebound.warmup(scene)
         methods = ("filter", "oidn") if reconstruct.oidn_available() else ("filter",)
         for method in methods + ("filter-level", "fill", "blur"):
-            assert cost(id(scene), method, res * res).samples >= 1, method
-        measured = gain.measured(id(scene))
+            assert cost(scene_key(scene), method, res * res).samples >= 1, method
+        measured = gain.measured(scene_key(scene))
         assert len(measured) == reconstruct.LEVELS and all(g >= 0 for g in measured)
-        assert gain.measured_blur(id(scene)) is not None
-        growth = gain.measured_growth(id(scene))
+        assert gain.measured_blur(scene_key(scene)) is not None
+        growth = gain.measured_growth(scene_key(scene))
         assert len(growth.filter) == reconstruct.LEVELS and growth.blur >= 0
         assert (growth.oidn is not None) == reconstruct.oidn_available()
     finally:
-        forget(id(scene))
-        gain.forget(id(scene))
+        forget(scene_key(scene))
+        gain.forget(scene_key(scene))
 
 
 def test_the_filters_gain_is_measured_from_three_films():
@@ -622,7 +623,7 @@ def test_an_asked_for_filter_that_no_longer_fits_leaves_the_unbiased_estimate():
     samples are traced and the unbiased estimate returned, with the reason."""
     import copy
     scene = plane_scene()
-    model = cost(id(scene), "filter", 16 * 16)
+    model = cost(scene_key(scene), "filter", 16 * 16)
     saved = copy.copy(model)
     try:
         model.fixed, model.samples = 10.0, 3                    # 10 s
@@ -635,7 +636,7 @@ def test_an_asked_for_filter_that_no_longer_fits_leaves_the_unbiased_estimate():
         assert report.reconstruction == "filter"
     finally:
         model.__dict__.update(saved.__dict__)
-        forget(id(scene))
+        forget(scene_key(scene))
 
 
 def test_the_film_is_covered_once_every_pixel_has_weight():

@@ -15,7 +15,7 @@ import numpy as np
 from . import classic
 from .options import RenderOptions
 from .policies import resolve_policy
-from . import blur, gain, planner, reconstruct
+from . import blur, gain, identity, planner, reconstruct
 from .film import warm_up as film_warm_up
 from .report import Report
 from .scheduler import render_scene
@@ -199,6 +199,7 @@ def warmup(scene, **options) -> Report:
     ``env-lit.xml`` and ``two-spheres.xml``, 6-8 s for the 512x512
     ``teapot.nff`` and ``sc98.dat``."""
     scene = load(scene)
+    key = identity.scene_key(scene)
     options = {k: v for k, v in options.items() if k not in ("budget", "spp")}
     capacity = options.get("pool_capacity", RenderOptions().pool_capacity)
     film = scene.sensors()[0].film()
@@ -230,7 +231,7 @@ def warmup(scene, **options) -> Report:
     # A budget too small for any wave develops an empty film: kernels of
     # their own (a film no wave wrote), 10 ms to compile on a 512x512 image.
     render(scene, spp=spp, budget=1e-4, **options)
-    planner.forget(id(scene))
+    planner.forget(key)
     shadows = options.get("shadows", RenderOptions().shadows)
 
     def half_pass(waves: str, *steps: str) -> float:
@@ -238,8 +239,8 @@ def warmup(scene, **options) -> Report:
         of ``steps`` (and of the finish): on a film whose pass takes longer
         than those steps, it leaves holes to fill (unless the film's filter
         spreads each sample over its neighbours)."""
-        return (planner.cost(id(scene), waves, pixels).upper(pixels // 2)
-                + sum(planner.cost(id(scene), kind, pixels).reserve(pixels)
+        return (planner.cost(key, waves, pixels).upper(pixels // 2)
+                + sum(planner.cost(key, kind, pixels).reserve(pixels)
                       for kind in steps + ("finish-" + shadows,)))
     if options.get("reconstruct", "auto") in ("auto", "fill"):
         # auto's short budgets trace waves that record no features (their
@@ -255,7 +256,7 @@ def warmup(scene, **options) -> Report:
             render(scene, spp=spp, budget=budget, **{**options, "reconstruct": "fill"})
         half = render(scene, spp=spp, budget=half_pass("paths", "fill"),
                       **{**options, "reconstruct": "fill"})
-        fill = planner.cost(id(scene), "fill", pixels)
+        fill = planner.cost(key, "fill", pixels)
         if not fill.samples:
             # (a film without samples fills nothing: where that render
             # traced none, a pass does)
@@ -275,11 +276,11 @@ def warmup(scene, **options) -> Report:
         # at 512x512 where sparse films take 4-5; by renders of half a
         # pass, it was refused for lack of time in some and never learnt.)
         one_pass = render(scene, spp=1, **{**options, "reconstruct": "none"})
-        spacing = gain.blur_spacing(id(scene))
+        spacing = gain.blur_spacing(key)
         for keep_one_in in (1, 2, 4, 10):
             samples_per_pixel = 1.0 / keep_one_in
             film_weights = _thinned(one_pass.coverage, keep_one_in)
-            model = planner.cost(id(scene), blur.cost_kind(samples_per_pixel, spacing), pixels)
+            model = planner.cost(key, blur.cost_kind(samples_per_pixel, spacing), pixels)
             for timed in (False, True, True):       # (a first call may compile)
                 t = time.perf_counter()
                 reconstruct.reconstruct("blur", one_pass.raw, film_weights, None,

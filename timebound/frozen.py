@@ -20,16 +20,14 @@ one pass has the size of the policy's tables); up to RECORDINGS recordings
 are kept, the least recently used dropped first.
 
 The recording holds no reference to the render: the stages being recorded
-are reached through ``_recording``, which the call sets and clears. The
-scene it was made on is held (:func:`scene_number`) until no one else
-refers to it.
+are reached through ``_recording``, which the call sets and clears. A
+key names its scene by :func:`timebound.identity.scene_key`, which holds
+the scene until no one else refers to it.
 """
 
 from __future__ import annotations
 
 import gc
-import itertools
-import sys
 
 import drjit as dr
 import mitsuba as mi
@@ -46,32 +44,6 @@ _recording: list = []
 refused: dict = {}
 #: Keys recorded at least once.
 _recorded: set = set()
-
-
-#: Scenes with waves recorded, by id: (their number, the scene). A
-#: recording holds constants of the scene it was made on, so a key names its
-#: scene by a number no other scene gets, rather than by ``id()``, which a
-#: scene created after this one dies may reuse (Mitsuba's scenes take no weak
-#: references). A scene is held here until a render finds this the only
-#: reference left (:func:`scene_number`).
-_scenes: dict = {}
-_numbers = itertools.count()
-#: ``sys.getrefcount`` of a held scene that nothing else refers to: the
-#: tuple in _scenes, the loop's name, and the call's argument.
-_ONLY_HELD_HERE = 3
-
-
-def scene_number(scene: mi.Scene) -> int:
-    """A number for this scene, the same for as long as it lives and never
-    given to another scene; releases the scenes that nothing but this
-    module refers to any more."""
-    for key, (_, held) in list(_scenes.items()):
-        if sys.getrefcount(held) <= _ONLY_HELD_HERE:
-            del _scenes[key]
-    entry = _scenes.get(id(scene))
-    if entry is None:
-        entry = _scenes[id(scene)] = (next(_numbers), scene)
-    return entry[0]
 
 
 class _Key:

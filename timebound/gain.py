@@ -41,6 +41,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import identity
+
 #: Samples a pixel of each film that measures the gain (every pixel
 #: sampled, so that the films have no holes).
 CALIBRATION_SPP = 1
@@ -130,7 +132,7 @@ def measure(scene, **options) -> tuple:
     more = [render(scene, spp=GROWTH_SPP,
                    **{**options, "reconstruct": "filter", "seed": 1 + CALIBRATION_FILMS + seed})
             for seed in range(2)]
-    return calibrate(id(scene), films,
+    return calibrate(identity.scene_key(scene), films,
                      reconstruct.film_kernel(scene.sensors()[0].film().rfilter()), more)
 
 
@@ -267,6 +269,10 @@ def blur_spacing(scene_key) -> float:
 
 
 def forget(scene_key) -> None:
+    """Drop what was measured for this scene."""
     _measured.pop(scene_key, None)
     _measured_blur.pop(scene_key, None)
     _growth.pop(scene_key, None)
+
+
+identity.on_release(forget)

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import identity
 from .fill_study import ROOT, SHARED, warm_cell
 
 #: (scene file, its parameters, budget in seconds): the scenes of the error
@@ -79,7 +80,7 @@ def study(rounds: int, reps: int, progress=print, ref_spp: int = 512) -> str:
                      + f" | {measured[0]:.3f}, {measured[-1]:.3f} |")
         gains.append((np.median(spp), [np.median(errors[n]) / np.median(errors["fill"])
                                        for n in levels], measured))
-        gain.forget(id(scene))
+        gain.forget(identity.scene_key(scene))
     lines += ["", _gains(gains)]
     return "\n".join(lines)
 

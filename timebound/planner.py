@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from . import identity
 from .costmodel import (LinearCost, default_blur_cost, default_blur_sparse_cost,
                         default_develop_cost, default_fill_cost, default_filter_cost,
                         default_filter_holes_cost, default_filter_level_cost,
@@ -98,6 +99,9 @@ def forget(scene_key) -> None:
     for key in [k for k in _costs if k[0] == scene_key]:
         del _costs[key]
     _survival.pop(scene_key, None)
+
+
+identity.on_release(forget)
 
 
 def rescale(factor: float) -> None:

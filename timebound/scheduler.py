@@ -25,7 +25,7 @@ from .background import single_sample_pixels
 from .film import block_covers_film, block_weight, coverage, sample_footprint
 from .planner import WHOLE_PATHS, Planner, costs_of
 from .planner import cost as planner_cost
-from . import frozen, gain, machine, reconstruct
+from . import frozen, gain, identity, machine, reconstruct
 from .integrators.features import PixelStats
 from .integrators.lights import choice_for
 from .integrators.records import Records, record_type
@@ -71,7 +71,7 @@ class WaveStages:
             kinds = tuple(type(obj).__name__ for obj in
                           [*scene.shapes(), *(s.bsdf() for s in scene.shapes()),
                            *scene.emitters()])
-            self._frozen_key = (frozen.scene_number(scene), kinds, self.settings,
+            self._frozen_key = (identity.scene_key(scene), kinds, self.settings,
                                 camera_arrays[0],
                                 self.camera.frozen_constants(),
                                 None if self.stats is None else self.stats.frozen_constants(),
@@ -196,6 +196,7 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
     deadline = math.inf if budget is None or math.isinf(budget) else start + budget
 
     threads = machine.adapt_threads(options.threads)
+    key = identity.scene_key(scene)
     film = sensor.film()
     film.prepare([])
     block = film.create_block()
@@ -245,11 +246,11 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
                     threads=threads)
 
     def costs(kind):
-        return planner_cost(id(scene), kind, width * height)
+        return planner_cost(key, kind, width * height)
     method, reason, filter_levels = reconstruct.plan(options.reconstruct, budget, width * height,
-                                                     costs, gain.measured(id(scene)),
-                                                     gain.measured_blur(id(scene)),
-                                                     gain.measured_growth(id(scene)),
+                                                     costs, gain.measured(key),
+                                                     gain.measured_blur(key),
+                                                     gain.measured_growth(key),
                                                      machine.cores_changed())
     kernel = reconstruct.film_kernel(film.rfilter())
     guided = method in reconstruct.GUIDED
@@ -258,13 +259,13 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
     reserved = reconstruct.fallbacks(options.reconstruct, method)
     if method == "blur" and deadline != math.inf:
         reserved = (reconstruct.blur_cost(budget, width * height, costs,
-                                          gain.blur_spacing(id(scene)))[0],)
+                                          gain.blur_spacing(key))[0],)
     needs_stats = getattr(policy, "needs_stats", False)
     stats = (PixelStats(width, height, film.crop_offset(), primary=guided)
              if guided or needs_stats else None)
     if needs_stats:
         policy.stats = stats
-    planner = Planner(id(scene), options.shadows, capacity, largest_wave, deadline,
+    planner = Planner(key, options.shadows, capacity, largest_wave, deadline,
                       whole_paths=getattr(policy, "whole_paths", False), pixels=width * height,
                       reconstruction=reserved,
                       filter_levels_left_out=reconstruct.LEVELS - filter_levels,
@@ -295,7 +296,7 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
                                          stats if guided else None,
                                          deadline - time.perf_counter(), costs, kernel,
                                          filter_levels, pace, next_rank / (width * height),
-                                         gain.blur_spacing(id(scene)))
+                                         gain.blur_spacing(key))
         return settled, raw, weights, image, done
 
     # With fewer samples than the film's pixels over those one sample
@@ -400,7 +401,7 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
     report.cold = kernels.compiled
     report.largest_kernel = kernels.largest
     report.record_bytes = pool.record.slot_bytes()
-    report.cost_model = costs_of(id(scene), width * height)
+    report.cost_model = costs_of(key, width * height)
     report.elapsed = time.perf_counter() - start
     return RenderOutput(tensor=tensor, report=report, coverage=covered, timeline=snapshots,
                         raw=raw, features=stats)
