@@ -177,6 +177,33 @@ def test_bad_parameters_are_named(params, field):
         _bsdf(**params)
 
 
+def test_the_values_a_classic_object_is_made_with_are_one_value_and_read_only():
+    """Dr.Jit's traversal of a frozen wave's inputs visits each value of a
+    Python object's ``__dict__``: the numbers and names are held as one
+    (equal, and hashed, by value), and cannot change after construction,
+    which a recording holding them as constants would not see."""
+    bsdf = _bsdf(diffuse_reflectance=0.5, highlight_reflectance=0.2, exponent=12.0)
+    light = mi.load_dict({"type": "classic_light", "position": [1, 2, 3], "quadratic": 1.0,
+                          "direction": [0, -1, 0]})
+    wood = mi.load_dict({"type": "tachyon_wood", "center": [1, 0, 0], "scale": [2, 2, 2]})
+    for obj in (bsdf, light, wood):
+        plain = [k for k, v in vars(obj).items()
+                 if not dr.is_array_v(v) and not isinstance(v, (mi.Object, dict))
+                 and v is not None and k != "fixed"]
+        assert plain == [], (type(obj).__name__, plain)
+    assert bsdf.exponent == 12.0 and bsdf.present == ("diffuse", "highlight")
+    assert light.attenuation == (1.0, 0.0, 1.0) and light.spot
+    assert list(light.scalar_position) == [1, 2, 3] and list(wood.scale) == [2, 2, 2]
+    with pytest.raises(AttributeError):
+        bsdf.exponent = 3.0
+    with pytest.raises(AttributeError, match="constructor"):
+        bsdf.fixed.exponent = 3.0
+    again = _bsdf(diffuse_reflectance=0.5, highlight_reflectance=0.2, exponent=12.0)
+    assert again.fixed == bsdf.fixed and hash(again.fixed) == hash(bsdf.fixed)
+    assert _bsdf(diffuse_reflectance=0.5, highlight_reflectance=0.2,
+                 exponent=13.0).fixed != bsdf.fixed
+
+
 def test_path_and_timebound_converge_alike_on_classic_materials(path_integrator):
     """Every lobe under point lights and a spot, glass refracting: the
     converged images of Mitsuba's path and of timebound agree."""

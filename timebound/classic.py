@@ -77,8 +77,52 @@ def highlight_albedo(weight: float, exponent: float, model: str = "phong") -> fl
     return weight * (2.0 if model == "phong" else 8.0) / (exponent + 1.0)
 
 
+class _Fixed:
+    """The numbers, names and flags a classic object is made with, held as
+    one value. Dr.Jit's traversal of a frozen wave's inputs visits every
+    value in the ``__dict__`` of each Python object it meets (the arrays,
+    which the kernels read, and the rest, to record anew when they change),
+    at every wave, 2-3 microseconds a value: on ``sc98.dat`` the values of
+    its 7 classic BSDFs and 2 lights took 0.25 ms of the 0.95 that each
+    wave spent traversing the scene. Set once, by the constructor; equal
+    and hashed by value."""
+
+    __slots__ = ("_values",)
+
+    def __init__(self, **values):
+        object.__setattr__(self, "_values", values)
+
+    def __getattr__(self, name):
+        try:
+            return self._values[name]
+        except KeyError:
+            raise AttributeError(name) from None
+
+    def __setattr__(self, name, value):
+        raise AttributeError(f"{name}: set by the constructor of the classic object")
+
+    def __eq__(self, other):
+        return isinstance(other, _Fixed) and other._values == self._values
+
+    def __hash__(self):
+        return hash(tuple(sorted(self._values.items())))
+
+
+def _fixed(name: str, doc: str) -> property:
+    """A read-only attribute held in the object's ``fixed`` (a _Fixed)."""
+    return property(lambda self: getattr(self.fixed, name), doc=doc)
+
+
 class ClassicBSDF(mi.BSDF):
     """Diffuse + highlight + mirror + transmission, two-sided."""
+
+    exponent = _fixed("exponent", "The highlight's exponent.")
+    highlight_model = _fixed("highlight_model", "The highlight's model (HIGHLIGHTS).")
+    ior = _fixed("ior", "The index of refraction (1: straight through).")
+    present = _fixed("present", "The lobes of non-zero weight, in _LOBES order.")
+    has_ambient = _fixed("has_ambient", "Whether the ambient term is non-zero.")
+    straight_through = _fixed("straight_through",
+                              "Whether transmitted light goes straight through (ior 1).")
 
     def __init__(self, props: mi.Properties):
         super().__init__(props)
@@ -89,21 +133,23 @@ class ClassicBSDF(mi.BSDF):
             "transmission": props.get_texture("specular_transmittance", 0.0),
         }
         self.ambient_texture = props.get_texture("ambient", 0.0)
-        self.exponent = float(props.get("exponent", 30.0))
-        self.highlight_model = str(props.get("highlight", "phong"))
-        self.ior = float(props.get("ior", 1.0))
-        if not self.exponent >= 1.0 or self.exponent == float("inf"):
+        exponent = float(props.get("exponent", 30.0))
+        highlight_model = str(props.get("highlight", "phong"))
+        ior = float(props.get("ior", 1.0))
+        if not exponent >= 1.0 or exponent == float("inf"):
             raise ValueError(f"classic BSDF: exponent must be a finite number >= 1, "
-                             f"got {self.exponent!r}")
-        if self.highlight_model not in HIGHLIGHTS:
+                             f"got {exponent!r}")
+        if highlight_model not in HIGHLIGHTS:
             raise ValueError(f"classic BSDF: highlight must be one of {HIGHLIGHTS}, "
-                             f"got {self.highlight_model!r}")
-        if not 0.0 < self.ior < float("inf"):
+                             f"got {highlight_model!r}")
+        if not 0.0 < ior < float("inf"):
             raise ValueError(f"classic BSDF: ior must be a positive finite number, "
-                             f"got {self.ior!r}")
-        self.present = [lobe for lobe in _LOBES if self.textures[lobe].mean() > 0.0]
-        self.has_ambient = bool(self.ambient_texture.mean() > 0.0)
-        self.straight_through = "transmission" in self.present and self.ior == 1.0
+                             f"got {ior!r}")
+        present = tuple(lobe for lobe in _LOBES if self.textures[lobe].mean() > 0.0)
+        self.fixed = _Fixed(exponent=exponent, highlight_model=highlight_model, ior=ior,
+                            present=present,
+                            has_ambient=bool(self.ambient_texture.mean() > 0.0),
+                            straight_through="transmission" in present and ior == 1.0)
         two_sided = mi.BSDFFlags.FrontSide | mi.BSDFFlags.BackSide
         self.m_components = [_LOBE_FLAGS[lobe]() | two_sided for lobe in self.present]
         flags = mi.BSDFFlags.Empty
@@ -426,27 +472,39 @@ class ClassicLight(mi.Emitter):
     off has no finite power.
     """
 
+    attenuation = _fixed("attenuation", "(constant, linear, quadratic) falloff terms.")
+    spot = _fixed("spot", "Whether it is a spot light.")
+    cutoff = _fixed("cutoff", "A spot's cut-off angle (radians; None: not a spot).")
+    beam = _fixed("beam", "A spot's beam width (radians; None: not a spot).")
+
     def __init__(self, props: mi.Properties):
         super().__init__(props)
         position = props.get("position", mi.ScalarPoint3f(0.0, 0.0, 0.0))
-        self.scalar_position = mi.ScalarPoint3f(position)
-        self.position = mi.Point3f(self.scalar_position)
+        at = tuple(float(v) for v in mi.ScalarPoint3f(position))
+        self.position = mi.Point3f(*at)
         self.irradiance = props.get_emissive_texture("irradiance", 1.0)
-        self.attenuation = tuple(float(props.get(name, default)) for name, default in
-                                 (("constant", 1.0), ("linear", 0.0), ("quadratic", 0.0)))
-        c, l, q = self.attenuation
-        if not all(v >= 0.0 and v < float("inf") for v in self.attenuation) or c + l + q == 0:
+        attenuation = tuple(float(props.get(name, default)) for name, default in
+                            (("constant", 1.0), ("linear", 0.0), ("quadratic", 0.0)))
+        c, l, q = attenuation
+        if not all(v >= 0.0 and v < float("inf") for v in attenuation) or c + l + q == 0:
             raise ValueError(f"classic_light: constant, linear and quadratic must be finite, "
-                             f">= 0 and not all 0, got {self.attenuation}")
-        self.spot = "direction" in props
-        if self.spot:
+                             f">= 0 and not all 0, got {attenuation}")
+        spot = "direction" in props
+        cutoff = beam = None
+        if spot:
             axis = mi.ScalarVector3f(props["direction"])
             if not dr.norm(axis) > 0:
                 raise ValueError("classic_light: direction must not be zero")
             self.axis = mi.Vector3f(dr.normalize(axis))
-            self.cutoff = dr.deg2rad(float(props.get("cutoff_angle", 20.0)))
-            self.beam = min(dr.deg2rad(float(props.get("beam_width", 15.0))), self.cutoff)
+            cutoff = float(dr.deg2rad(float(props.get("cutoff_angle", 20.0))))
+            beam = min(float(dr.deg2rad(float(props.get("beam_width", 15.0)))), cutoff)
+        self.fixed = _Fixed(position=at, attenuation=attenuation, spot=spot, cutoff=cutoff,
+                            beam=beam)
         self.m_flags = mi.EmitterFlags.DeltaPosition
+
+    @property
+    def scalar_position(self) -> mi.ScalarPoint3f:
+        return mi.ScalarPoint3f(*self.fixed.position)
 
     def _falloff(self, it, to_light, dist):
         c, l, q = self.attenuation
@@ -512,11 +570,23 @@ class TachyonWood(mi.Texture):
 
     def __init__(self, props: mi.Properties):
         super().__init__(props)
-        self.center = mi.ScalarVector3f(props.get("center", mi.ScalarVector3f(0.0)))
-        self.scale = mi.ScalarVector3f(props.get("scale", mi.ScalarVector3f(1.0)))
-        if not all(abs(float(v)) > 0 for v in self.scale):
-            raise ValueError(f"tachyon_wood: scale must not be zero, got {list(self.scale)}")
-        self.weight = float(props.get("weight", 1.0))
+        center = tuple(float(v) for v in mi.ScalarVector3f(props.get("center",
+                                                                       mi.ScalarVector3f(0.0))))
+        scale = tuple(float(v) for v in mi.ScalarVector3f(props.get("scale",
+                                                                     mi.ScalarVector3f(1.0))))
+        if not all(abs(v) > 0 for v in scale):
+            raise ValueError(f"tachyon_wood: scale must not be zero, got {list(scale)}")
+        self.fixed = _Fixed(center=center, scale=scale, weight=float(props.get("weight", 1.0)))
+
+    weight = _fixed("weight", "The scale of its colour (the diffuse weight).")
+
+    @property
+    def center(self) -> mi.ScalarVector3f:
+        return mi.ScalarVector3f(*self.fixed.center)
+
+    @property
+    def scale(self) -> mi.ScalarVector3f:
+        return mi.ScalarVector3f(*self.fixed.scale)
 
     def eval(self, si, active=True):
         p = (mi.Vector3f(si.p) - self.center) / self.scale
