@@ -145,6 +145,13 @@ class CameraSetup:
         xy = mi.Point2f(mi.Point2u(pixel % self.width, pixel // self.width))
         xy += mi.Vector2f(self.crop_offset)
         sample_pos = xy + mi.Point2f(rng.next_float32(), rng.next_float32())
+        # In its own pixel: a jitter within 2^-24 of one rounds the sum up to
+        # the next pixel's edge in float32 (at x in 256..511 one sample in
+        # 65K), whose statistics it would then join, and a pixel of one
+        # sample would be left without any (for OIDN, a film with a hole).
+        # The largest float below xy + 1 is one step down in its bits.
+        edge = dr.reinterpret_array(mi.Point2f, dr.reinterpret_array(mi.Point2u, xy + 1.0) - 1)
+        sample_pos = dr.minimum(sample_pos, edge)
         scale = 1.0 / mi.ScalarVector2f(self.crop_size)
         offset = -mi.ScalarVector2f(self.crop_offset) * scale
         adjusted = dr.fma(sample_pos, scale, offset)

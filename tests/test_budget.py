@@ -215,8 +215,9 @@ def test_timeline_keeps_snapshots_off_the_clock(scene):
     (Waves of at most 16K lanes, a few milliseconds each, so that no wave
     spans two of the times: with 64K, one run had its first snapshot only
     at 0.16 s.)"""
-    result = timebound.render(scene, budget=0.3, spp=512, pool_capacity=1 << 14,
+    result = timebound.render(scene, budget=0.3, spp=4096, pool_capacity=1 << 14,
                               timeline=[0.05, 0.1, 0.2])
+    assert not result.report.completed       # (the budget binds)
     times = [t for t, _ in result.timeline]
     assert len(times) == 3 and times == sorted(times)
     assert all(t >= asked for t, asked in zip(times, [0.05, 0.1, 0.2]))

@@ -42,6 +42,15 @@ def plane_scene(res=16, emitter=False, rfilter="box"):
     return mi.load_dict(scene)
 
 
+def test_every_camera_sample_counts_in_its_own_pixel():
+    """A jitter within 2^-24 of one would round a sample's position up to
+    the next pixel (at x in 256..511, one sample in 65K): a Gaussian film's
+    statistics would count it there, and a pixel left with none."""
+    scene = plane_scene(res=512, rfilter="gaussian")
+    f = timebound.render(scene, spp=4, reconstruct="filter").features
+    assert (f.samples == 4).all() and (f.hits == 4).all()
+
+
 def test_features_hold_the_camera_rays_hits():
     result = timebound.render(plane_scene(), spp=4, reconstruct="filter")
     f = result.features
@@ -423,13 +432,18 @@ def test_auto_plans_the_filter_only_with_time_for_its_samples_and_their_holes():
 
 def test_a_share_grows_along_the_line_between_the_two_measured():
     """A bias that stays over a noise that falls: the share at one sample a
-    pixel, the one at GROWTH_SPP from there on, the line between them."""
+    pixel, the line between the two measured, and beyond GROWTH_SPP the
+    same factor for every GROWTH_SPP times as many samples (a share
+    measured to fall stays where it was measured)."""
     from timebound.gain import GROWTH_SPP, grown
     assert grown(0.1, 0.4, 0.5) == 0.1 and grown(0.1, 0.4, 1.0) == 0.1
     assert grown(0.1, 0.4, GROWTH_SPP) == pytest.approx(0.4)
     assert grown(0.1, 0.4, 1 + (GROWTH_SPP - 1) / 3) == pytest.approx(0.2)
-    assert grown(0.1, 0.4, 10 * GROWTH_SPP) == pytest.approx(0.4)
+    assert grown(0.1, 0.2, GROWTH_SPP ** 2) == pytest.approx(0.4)
+    assert grown(0.1, 0.2, GROWTH_SPP ** 3) == pytest.approx(0.8)
+    assert grown(0.1, 0.2, 2 * GROWTH_SPP) == pytest.approx(0.2 * 2 ** 0.5)
     assert grown(0.4, 0.1, 1 + (GROWTH_SPP - 1) / 2) == pytest.approx(0.25)
+    assert grown(0.4, 0.1, 10 * GROWTH_SPP) == pytest.approx(0.1)
 
 
 def test_the_filters_gain_grows_with_the_samples_as_measured():
@@ -440,8 +454,30 @@ def test_the_filters_gain_grows_with_the_samples_as_measured():
     assert reconstruct.filter_gain(5, 1.0, measured, growth) == pytest.approx(margin * 0.1)
     assert reconstruct.filter_gain(5, 4.0, measured, growth) == pytest.approx(margin * 0.2)
     assert reconstruct.filter_gain(5, 2.5, measured, growth) == pytest.approx(margin * 0.15)
-    assert reconstruct.filter_gain(5, 7.0, measured, growth) == pytest.approx(margin * 0.2)
+    assert reconstruct.filter_gain(5, 16.0, measured, growth) == pytest.approx(margin * 0.4)
     assert reconstruct.filter_gain(5, 7.0, measured) == pytest.approx(margin * 0.1)
+
+
+def test_auto_keeps_the_unbiased_estimate_where_the_noise_will_be_below_the_floor():
+    """The rule that refuses a filter at the end of a render, applied at its
+    start from the noise measured on the scene: one sample a pixel of relMSE
+    0.5 over the samples of the budget (a pass 10 ms, 1000 pixels)."""
+    from timebound.gain import Growth
+    pixels = 1000
+    models = _models(paths=1e-5, filter=4e-6, fill=1e-6, blur=1.0, oidn=2e-5)
+    filter_gain = (0.2,) * reconstruct.LEVELS
+    floor = reconstruct.NOISE_FLOOR
+    for budget in (0.1, 100.0):
+        spp = models("paths").lanes_within(budget) / pixels
+        growth = Growth(filter=filter_gain, blur=1.0, noise=0.5)
+        method, why, _ = reconstruct.plan("auto", budget, pixels, models, filter_gain, None,
+                                          growth)
+        if 0.5 / spp < floor:
+            assert method == "fill" and "predicted noise" in why
+        else:
+            assert method != "fill" or "predicted noise" not in why
+    assert 0.5 / (models("paths").lanes_within(0.1) / pixels) > floor     # (both ways tried)
+    assert 0.5 / (models("paths").lanes_within(100.0) / pixels) < floor
 
 
 def test_auto_weighs_oidn_by_its_measured_share():

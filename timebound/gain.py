@@ -67,24 +67,34 @@ class Growth:
     """The shares of fill's error measured on a scene at GROWTH_SPP samples
     a pixel: the filter's per number of levels, the blur's (at the width
     kept), and OIDN's at one sample a pixel and at GROWTH_SPP (None without
-    pyoidn)."""
+    pyoidn); and ``noise``, the relMSE of a film of one sample a pixel
+    (:func:`film_noise`), from which ``auto`` predicts a render's."""
 
     filter: tuple
     blur: float
     oidn: tuple | None = None
+    noise: float | None = None
 
 
 def grown(at_one: float, at_more: float, samples_per_pixel: float) -> float:
     """A share at ``samples_per_pixel`` from the shares measured at one and
     at GROWTH_SPP: the line between the two (a bias that stays, over a
     noise that falls, is a share that grows in proportion to the samples),
-    and beyond GROWTH_SPP the share measured there. (The filter and OIDN
-    smooth less where the noise is lower, so their bias fades: drawn on,
-    the line would refuse them at long budgets where they still gain.)"""
+    and beyond GROWTH_SPP a share that grows by the same factor for every
+    GROWTH_SPP times as many samples (the filter and OIDN smooth less where
+    the noise is lower, so their bias fades too: drawn on, the line would
+    refuse them at long budgets where they still gain). Held at the share
+    measured at GROWTH_SPP instead, it promised OIDN 0.18 of fill's error
+    on ``two-spheres.xml`` at 124 samples a pixel, where it kept 0.9 (this
+    way, 0.48), and 0.14 on the Cornell box at 250, where it kept 0.77
+    (this way, 0.52)."""
     if samples_per_pixel <= 1.0:
         return at_one
     if samples_per_pixel >= GROWTH_SPP:
-        return at_more
+        if at_one <= 0.0:
+            return at_more
+        steps = math.log(samples_per_pixel / GROWTH_SPP) / math.log(GROWTH_SPP)
+        return at_more * max(1.0, at_more / at_one) ** steps
     return at_one + (at_more - at_one) * (samples_per_pixel - 1.0) / (GROWTH_SPP - 1)
 
 
@@ -105,6 +115,17 @@ class BlurGain:
             SPARSE_SPP)
         share = min(1.0, max(0.0, share))
         return self.sparse + (self.dense - self.sparse) * share
+
+
+def film_noise(a, b, image: np.ndarray, samples_per_pixel: float) -> float:
+    """The relMSE of a film of one sample a pixel, from two renders ``a``
+    and ``b`` of ``samples_per_pixel`` with independent seeds: half their
+    weighted squared difference (E d(x, y) = 2 noise), times the samples a
+    pixel (independent samples: the noise of the mean falls as their
+    number grows)."""
+    weight = 1.0 / (np.square(image) + 0.01)
+    difference = np.square(a.raw[..., :3] - b.raw[..., :3])
+    return 0.5 * float(np.mean(weight * difference)) * samples_per_pixel
 
 
 def noise2noise_gain(filtered: np.ndarray, noisy: np.ndarray, independent: np.ndarray,
@@ -186,7 +207,8 @@ def _calibrate_growth(filtering, more: list, films: tuple, image: np.ndarray,
         x, y = films
         oidn = (pair_share(denoised(x), denoised(y), x, y, image),
                 pair_share(denoised(a), denoised(b), a, b, image))
-    return Growth(filter_shares, pair_share(blurred(a), blurred(b), a, b, image), oidn)
+    return Growth(filter_shares, pair_share(blurred(a), blurred(b), a, b, image), oidn,
+                  film_noise(a, b, image, GROWTH_SPP))
 
 
 def pair_share(reconstructed_a: np.ndarray, reconstructed_b: np.ndarray, a, b,
