@@ -33,4 +33,5 @@ def test_a_scene_keeps_its_key_and_a_dead_scenes_state_goes_with_it():
     assert gain.measured(key) is None
     # The new scene starts from the priors: its first waves are probes.
     assert planner.cost(second_key, "paths").samples == 0
-    assert timebound.render(second, budget=0.05, spp=64).report.wave_sizes[0] <= planner.PROBE_WAVE
+    waves = timebound.render(second, budget=0.2, spp=64).report.wave_sizes
+    assert waves and waves[0] <= planner.PROBE_WAVE
