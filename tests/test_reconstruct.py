@@ -461,23 +461,18 @@ def test_the_filters_gain_grows_with_the_samples_as_measured():
 def test_auto_keeps_the_unbiased_estimate_where_the_noise_will_be_below_the_floor():
     """The rule that refuses a filter at the end of a render, applied at its
     start from the noise measured on the scene: one sample a pixel of relMSE
-    0.5 over the samples of the budget (a pass 10 ms, 1000 pixels)."""
+    0.5 over the samples of the budget (a pass 10 ms, 1000 pixels): at
+    0.1 s about 10 samples a pixel (0.05), at 100 s about 10^4 (5e-5)."""
     from timebound.gain import Growth
     pixels = 1000
     models = _models(paths=1e-5, filter=4e-6, fill=1e-6, blur=1.0, oidn=2e-5)
     filter_gain = (0.2,) * reconstruct.LEVELS
-    floor = reconstruct.NOISE_FLOOR
-    for budget in (0.1, 100.0):
-        spp = models("paths").lanes_within(budget) / pixels
-        growth = Growth(filter=filter_gain, blur=1.0, noise=0.5)
-        method, why, _ = reconstruct.plan("auto", budget, pixels, models, filter_gain, None,
-                                          growth)
-        if 0.5 / spp < floor:
-            assert method == "fill" and "predicted noise" in why
-        else:
-            assert method != "fill" or "predicted noise" not in why
-    assert 0.5 / (models("paths").lanes_within(0.1) / pixels) > floor     # (both ways tried)
-    assert 0.5 / (models("paths").lanes_within(100.0) / pixels) < floor
+    growth = Growth(filter=filter_gain, blur=1.0, noise=0.5)
+    assert 0.5 / (models("paths").lanes_within(100.0) / pixels) < reconstruct.NOISE_FLOOR
+    method, why, _ = reconstruct.plan("auto", 100.0, pixels, models, filter_gain, None, growth)
+    assert method == "fill" and "predicted noise" in why
+    method, why, _ = reconstruct.plan("auto", 0.1, pixels, models, filter_gain, None, growth)
+    assert method != "fill" and "predicted noise" not in why
 
 
 def test_auto_weighs_oidn_by_its_measured_share():

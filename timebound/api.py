@@ -151,8 +151,8 @@ def render(scene, budget: float | None = None, spp: int | None = None, seed: int
     ``budget``: wall-clock seconds from this call to its return, not counting
     the loading of a scene given as a file or dict, nor the Dr.Jit work
     queued before the call, which is finished first (``report.queued_wait``;
-    ``None``: trace all ``spp`` samples). ``spp``: the most samples per pixel to plan (default:
-    the scene's sampler). Further options: ``max_depth``, ``rr_depth``,
+    ``None``: trace all ``spp`` samples). ``spp``: the most samples per
+    pixel to plan (default: the scene's sampler). Further options: ``max_depth``, ``rr_depth``,
     ``hide_emitters``, ``shadows``, ``policy``, ``wave_size``,
     ``pool_capacity`` (see :class:`timebound.RenderOptions`); where not given,
     the scene's own integrator settings apply. ``progress``: called after

@@ -567,6 +567,7 @@ class TachyonWood(mi.Texture):
     """
 
     LIGHT = (0.8, 1.0, 0.2)
+    weight = _fixed("weight", "The scale of its colour (the diffuse weight).")
 
     def __init__(self, props: mi.Properties):
         super().__init__(props)
@@ -577,8 +578,6 @@ class TachyonWood(mi.Texture):
         if not all(abs(v) > 0 for v in scale):
             raise ValueError(f"tachyon_wood: scale must not be zero, got {list(scale)}")
         self.fixed = _Fixed(center=center, scale=scale, weight=float(props.get("weight", 1.0)))
-
-    weight = _fixed("weight", "The scale of its colour (the diffuse weight).")
 
     @property
     def center(self) -> mi.ScalarVector3f:

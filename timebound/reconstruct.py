@@ -180,17 +180,6 @@ def plan(requested: str, budget: float | None, pixels: int, costs,
         return requested, "asked for", LEVELS
     if budget is None:
         return "fill", "no deadline: the unbiased estimate", LEVELS
-    if growth is not None and growth.noise is not None:
-        # The rule of :func:`finish`, applied before the waves: a render
-        # whose noise will be below it would pay for features and reserved
-        # time that it then does not use (at 2 s on ``two-spheres.xml`` it
-        # traced 0.85 of the samples of ``none``, and kept fill).
-        samples = costs("paths").lanes_within(budget)
-        noise = growth.noise * pixels / max(samples, 1)
-        if noise < NOISE_FLOOR:
-            return "fill", (f"predicted noise (relMSE {noise:.1e}, from {samples} samples, "
-                            f"as measured on this scene) below {NOISE_FLOOR:.0e}: a filter "
-                            f"would add more bias than it removes"), LEVELS
     oidn_cost = costs("oidn").reserve(pixels)
 
     def samples_after(guided_cost, waves="paths+features", holes="fill"):
@@ -203,6 +192,17 @@ def plan(requested: str, budget: float | None, pixels: int, costs,
             samples = costs(waves).lanes_within(budget - guided_cost
                                                 - costs(holes).reserve(pixels))
         return samples
+    if growth is not None and growth.noise is not None:
+        # The rule of :func:`finish`, applied before the waves: a render
+        # whose noise will be below it would pay for features and reserved
+        # time that it then does not use (at 2 s on ``two-spheres.xml`` it
+        # traced 0.85 of the samples of ``none``, and kept fill).
+        samples = samples_after(0.0, waves="paths")
+        noise = growth.noise * pixels / max(samples, 1)
+        if noise < NOISE_FLOOR:
+            return "fill", (f"predicted noise (relMSE {noise:.1e}, from {samples} samples, "
+                            f"as measured on this scene) below {NOISE_FLOOR:.0e}: a filter "
+                            f"would add more bias than it removes"), LEVELS
     # Weighed by its measured share, OIDN may take OIDN_WEIGHED_SHARE of
     # the budget, and its samples are those the time of the filter that
     # backs it (fallbacks) leaves too; else OIDN_SHARE, the rest for rays.

@@ -50,8 +50,11 @@ class WaveStages:
     ``lights`` (a LightChoice, or None: the scene's) chooses the emitter
     each vertex samples."""
 
-    def __init__(self, scene, camera, policy, block, settings, stats=None, lights=None):
+    def __init__(self, scene, camera, policy, block, settings, stats=None, lights=None,
+                 scene_key: int | None = None):
         self.scene, self.camera, self.policy = scene, camera, policy
+        #: The scene's key (:func:`timebound.identity.scene_key`).
+        self.scene_key = identity.scene_key(scene) if scene_key is None else scene_key
         self.block, self.settings, self.stats = block, settings, stats
         self.lights = lights
         self._frozen_key = None
@@ -71,7 +74,7 @@ class WaveStages:
             kinds = tuple(type(obj).__name__ for obj in
                           [*scene.shapes(), *(s.bsdf() for s in scene.shapes()),
                            *scene.emitters()])
-            self._frozen_key = (identity.scene_key(scene), kinds, self.settings,
+            self._frozen_key = (self.scene_key, kinds, self.settings,
                                 camera_arrays[0],
                                 self.camera.frozen_constants(),
                                 None if self.stats is None else self.stats.frozen_constants(),
@@ -280,7 +283,7 @@ def render_scene(scene: mi.Scene, sensor: mi.Sensor, options: RenderOptions,
               if options.light_sampling == "measured" and settings.samples_lights else None)
     if lights is not None:
         report.light_shares = [float(share) for share in lights.shares]
-    stages = WaveStages(scene, camera, policy, block, settings, stats, lights)
+    stages = WaveStages(scene, camera, policy, block, settings, stats, lights, key)
     policy.set_budget(budget, planner.subset.per_lane)
 
     #: Seconds this render's learnt waves took, and their models predicted.
